@@ -6,7 +6,8 @@ setup(
     version="0.1.0",
     description="Rock-and-walk object locomotion: exact model, PyBullet twin, UR10 RTDE bridge, IMU estimator",
     python_requires=">=3.11",
-    packages=["twin", "bridge", "bridge.rtde", "scripts", "urdf"],
+    packages=["twin", "twin.model", "twin.sim", "twin.estimation", "twin.robot", "twin.control", "twin.experiments",
+              "twin.analysis", "bridge", "bridge.rtde", "scripts", "urdf"],
     package_data={
         "twin": ["presets/*.toml"],
         "bridge": ["rtde/*.script", "firmware/*/*.ino"],

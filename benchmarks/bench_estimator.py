@@ -1,7 +1,7 @@
 """Benchmark of the rocking-state estimator and the zero-velocity predictor on simulated data, effect by effect.
 
-Truth: twin.dynamics.RockingModel (cad_1p04kg, AB 1.35 m, hee 1.26 m, apex fixed): a sustained rocking (damping 0,
-from 16 deg) and a damped free rocking (damping 0.075 N m s/rad, from 18 deg) -> body-point motion -> twin.sim_imu
+Truth: twin.model.dynamics.RockingModel (cad_1p04kg, AB 1.35 m, hee 1.26 m, apex fixed): a sustained rocking (damping 0,
+from 16 deg) and a damped free rocking (damping 0.075 N m s/rad, from 18 deg) -> body-point motion -> twin.sim.imu
 .SimImu fed at 1 kHz (tilted mount, sensor 0.5 m from the disk centre, 5 ms transport latency) in these variants:
   ideal      SimImuConfig.ideal(): exact orientation (quantised), no sample age, no gyro filter (the first version)
   +age       ideal + random sample age, uniform 0-10 ms per sample
@@ -28,12 +28,13 @@ from dataclasses import replace
 
 import numpy as np
 
-from twin.dynamics import RockingModel
-from twin.estimator import EstimatorConfig, RockingEstimator, simulate_run
-from twin.geometry import load_preset
-from twin.mount import MountConfig
-from twin.sim_imu import SimImuConfig
-from twin.zero_velocity import (ThresholdConfig, ZeroVelocityConfig, ZeroVelocityPredictor, run_predictor,
+from twin.model.dynamics import RockingModel
+from twin.estimation.estimator import EstimatorConfig, RockingEstimator
+from twin.sim.model_imu import simulate_run
+from twin.model.geometry import load_preset
+from twin.estimation.mount import MountConfig
+from twin.sim.imu import SimImuConfig
+from twin.estimation.zero_velocity import (ThresholdConfig, ZeroVelocityConfig, ZeroVelocityPredictor, run_predictor,
                                 run_threshold, tune_threshold)
 
 AB, HEE = 1.35, 1.26

@@ -14,9 +14,9 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from twin.dynamics import FixedApex, RockingModel  # noqa: E402
-from twin.geometry import load_preset  # noqa: E402
-from twin.planner import GaitPlanner, GaitSpec  # noqa: E402
+from twin.model.dynamics import FixedApex, RockingModel  # noqa: E402
+from twin.model.geometry import load_preset  # noqa: E402
+from twin.model.planner import GaitPlanner, GaitSpec  # noqa: E402
 
 
 def median_time(fn, repeat):

@@ -11,7 +11,7 @@ Figures printed:
   round trip the client writes input_int_register_24 = k; the emulator applies it at its next period and
              publishes it back (as output field input_int_register_24); time from send to the first package
              carrying k: p50 / p99 / max (one command every 10 periods)
-  servo model twin.servo_model.ServoJ, which the emulator (and PyBulletRobot) runs once per period while
+  servo model twin.robot.servo_model.ServoJ, which the emulator (and PyBulletRobot) runs once per period while
              servoing: CPU time per update (6 joints, a moving target) and per stop-ramp period, in this process
 """
 from __future__ import annotations
@@ -130,7 +130,7 @@ def main(argv=None) -> int:
 
 
 def servo_cost(n: int = 20000) -> None:
-    from twin.servo_model import ServoConfig, ServoJ
+    from twin.robot.servo_model import ServoConfig, ServoJ
 
     s = ServoJ(ServoConfig(period=0.002), (0.0, -1.57, 1.57, -1.57, -1.57, 0.0))
     tgt = np.array(s.q)

@@ -28,10 +28,10 @@ sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 
 import numpy as np  # noqa: E402
 
-from twin.geometry import load_preset  # noqa: E402
-from twin.scene import Scene  # noqa: E402
-from twin.scene_config import SceneConfig  # noqa: E402
-from twin.sim_imu import SimImu, SimImuConfig  # noqa: E402
+from twin.model.geometry import load_preset  # noqa: E402
+from twin.sim.scene import Scene  # noqa: E402
+from twin.sim.scene_config import SceneConfig  # noqa: E402
+from twin.sim.imu import SimImu, SimImuConfig  # noqa: E402
 
 AB, HEE = 1.35, 1.26
 
@@ -87,11 +87,11 @@ def _equilibrium_energy(scene: Scene) -> float:
 
 def energy_loss(cfg: SceneConfig, amplitude: float, periods: int = 3, engine: dict | None = None) -> dict:
     """Damping 0, released at rest from `amplitude`: fraction of the rocking energy lost after T/4 and after each
-    period (T = twin.dynamics' linearised period), the period error, the largest rod offset in the hole, and the
+    period (T = twin.model.dynamics' linearised period), the period error, the largest rod offset in the hole, and the
     wall time of Scene.step per physics step. `engine`: extra p.setPhysicsEngineParameter settings."""
     import pybullet as p
 
-    from twin.dynamics import RockingModel
+    from twin.model.dynamics import RockingModel
 
     cfg = cfg.with_(damping=0.0)
     t_model = RockingModel(load_preset(cfg.preset), cfg.ab, HEE).linearised_period()
@@ -114,7 +114,7 @@ def energy_loss(cfg: SceneConfig, amplitude: float, periods: int = 3, engine: di
                 rod = max(rod, scene.rod_offset_in_cage())
             if i in marks:
                 out[marks[i]] = 1.0 - (scene.energy() - e_eq) / e0
-    from scripts.cmd_period import period_from_signal
+    from twin.analysis.oscillation import period_from_signal
 
     period, _ = period_from_signal(np.array(ts), np.array(phis), 2)
     return {"loss": out, "period_error": period / t_model - 1.0, "rod_offset": rod, "step_us": 1e6 * wall / n}

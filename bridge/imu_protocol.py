@@ -32,7 +32,7 @@ import re
 from collections import deque
 from dataclasses import dataclass
 
-from twin.interfaces import ImuSample
+from twin.robot.interfaces import ImuSample
 
 HEADER = b"RWIMU"
 BANNER_PREFIX = b"# RWIMU"  # the firmware's boot banner starts so; other '#' lines are plain comments

@@ -2,14 +2,14 @@
 
 The motion source is any callable `motion(t) -> (R_world_body, omega_world, accel_world_at_sensor)` (SI units,
 world frame, accel = kinematic acceleration of the sensor point). The exact 3D model with the apex held is
-twin.motion.ModelMotion (what `rockwalk imu-emulate` streams by default). `RockingMotion` is a small analytic one:
+twin.model.motion.ModelMotion (what `rockwalk imu-emulate` streams by default). `RockingMotion` is a small analytic one:
 the rim rolls without slipping along a straight line with constant heading psi and tilt theta while the spin
 (rocking) angle follows phi(t) = phi0 cos(2 pi t / T), in the convention R = Rz(psi) Rz(pi/2) Ry(theta) Rz(phi)
 (REFERENCE s3), all derivatives analytic. (The real gait also precesses, psi(t), because the apex is held; this one
 does not.) `RestThenRelease` holds either still at phi = 0 for a while, then pushes it into rocking (the two
 recordings of a mount calibration).
 
-`ImuStreamer` feeds a twin.sim_imu.SimImu at `feed_rate` and writes each sample, formatted by
+`ImuStreamer` feeds a twin.sim.imu.SimImu at `feed_rate` and writes each sample, formatted by
 bridge.imu_protocol.format_line, at wall time start + t_host (paced by time.monotonic, never drifting: deadlines
 are absolute). Its device clock (t_us) can be given a rate error, to exercise the host's drift compensation. Sinks write whole lines:
 - `PtySink`: a pseudo-terminal pair; clients open the slave path like a serial port. The master is
@@ -37,12 +37,12 @@ from typing import Callable
 import numpy as np
 
 from bridge.imu_protocol import T_US_MODULUS, format_line
-from twin.kinematics import rot_y, rot_z
-from twin.sim_imu import SimImu, SimImuConfig
+from twin.model.kinematics import rot_y, rot_z
+from twin.sim.imu import SimImu, SimImuConfig
 
 Motion = Callable[[float], tuple[np.ndarray, np.ndarray, np.ndarray]]
 
-BANNER = b"# RWIMU emulator (twin.sim_imu) 100 Hz 115200 baud, fields seq,t_us,qw,qx,qy,qz,gx,gy,gz,ax,ay,az,cal\r\n"
+BANNER = b"# RWIMU emulator (twin.sim.imu) 100 Hz 115200 baud, fields seq,t_us,qw,qx,qy,qz,gx,gy,gz,ax,ay,az,cal\r\n"
 
 
 # ---- an analytic rocking motion ----------------------------------------------------------------------------
@@ -50,7 +50,7 @@ BANNER = b"# RWIMU emulator (twin.sim_imu) 100 Hz 115200 baud, fields seq,t_us,q
 class RockingMotion:
     """The rim rolling back and forth along a line: phi(t) = phi0 cos(2 pi t / period), theta and psi constant.
 
-    Body frame as twin.geometry: origin at the disk centre D, base in x-y, B = (R, 0, 0). D starts at
+    Body frame as twin.model.geometry: origin at the disk centre D, base in x-y, B = (R, 0, 0). D starts at
     (0, 0, R sin theta) and moves along u = Rz(psi) x by R (phi(t) - phi0) (no slip at the contact G).
     """
 
@@ -116,12 +116,12 @@ class RockingMotion:
 def first_zero_time(motion, *, step: float = 1e-3, t_max: float = 30.0) -> float:
     """The first time the rocking angle of `motion` crosses zero (advancing it: ModelMotion only goes forwards).
 
-    Works with twin.motion.ModelMotion (stepped by `step` until phi changes sign; it is left at the returned time)
+    Works with twin.model.motion.ModelMotion (stepped by `step` until phi changes sign; it is left at the returned time)
     and RockingMotion (exactly period / 4)."""
     if isinstance(motion, RockingMotion):
         return motion.period / 4.0
     if not hasattr(motion, "state"):
-        raise ValueError("first_zero_time needs a motion with state() (twin.motion.ModelMotion) or a RockingMotion")
+        raise ValueError("first_zero_time needs a motion with state() (twin.model.motion.ModelMotion) or a RockingMotion")
     motion(0.0)
     t_prev, phi_prev = 0.0, motion.state()[1]
     if phi_prev == 0.0:

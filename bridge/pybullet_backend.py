@@ -1,18 +1,18 @@
-"""`PyBulletRobot`: the Robot interface on the PyBullet twin (any twin.interfaces.SimulatedArm).
+"""`PyBulletRobot`: the Robot interface on the PyBullet twin (any twin.robot.interfaces.SimulatedArm).
 
 Each `sync()` advances the simulation by exactly one control period (0.008 s CB3 or 0.002 s e-Series), through
 `step_fn` (default: the arm's own `step`; pass a scene's step so the arm and the object advance together), and
-returns a RobotState: q, qd from the arm, target_q = the controller's setpoint (below), tcp_pose by twin.ur10
+returns a RobotState: q, qd from the arm, target_q = the controller's setpoint (below), tcp_pose by twin.model.ur10
 forward kinematics, modes. No wall-clock sleep unless `realtime=True` (then sync() paces to the period like a
 robot).
 
 The controller between the commands and the joints is the one the RTDE emulator (bridge.rtde.emulator) plays:
-twin.servo_model.ServoJ, the project's approximation of UR's servoj. `servo_j(q)` goes through the same
+twin.robot.servo_model.ServoJ, the project's approximation of UR's servoj. `servo_j(q)` goes through the same
 bridge.safety.SafetyFilter as the real path and sets the servo's target (and its lookahead_time / gain); every
 `sync()` then advances the servo by one period -- servoj towards the last target, or the stop ramp -- and
 hands the setpoint to the arm's own joint servo (`set_joint_targets`, with the servo's speed caps, the UR10
 joint maxima, as the emulator does), then steps. So the same servo_j stream gives the same target_q sequence
-here and through RtdeRobot + the emulator (tests/test_pybullet_backend.py, tests/test_rtde_backend.py), and the
+here and through RtdeRobot + the emulator (tests/bridge/test_pybullet_backend.py, tests/bridge/rtde/test_backend.py), and the
 setpoint lags a stream by lookahead_time + 1/gain (0.103 s at the defaults) on both.
 
 `stop()` ramps every joint's setpoint speed to zero at the safety config's `stop_decel` (4 rad/s^2, the servo
@@ -34,7 +34,7 @@ from typing import Callable, Sequence
 import numpy as np
 
 from bridge.safety import SafetyConfig, SafetyFilter
-from twin.interfaces import (
+from twin.robot.interfaces import (
     CB3_PERIOD,
     ProtectiveStop,
     RobotMode,
@@ -44,8 +44,8 @@ from twin.interfaces import (
     SafetyViolation,
     SimulatedArm,
 )
-from twin.robot_base import StreamingRobot
-from twin.servo_model import GAIN_RANGE, LOOKAHEAD_RANGE, ServoConfig, ServoJ, check_servo_parameters  # noqa: F401
+from twin.robot.streaming import StreamingRobot
+from twin.robot.servo_model import GAIN_RANGE, LOOKAHEAD_RANGE, ServoConfig, ServoJ, check_servo_parameters  # noqa: F401
 
 
 def braking_target(q: Sequence[float], qd: Sequence[float], decel: float) -> np.ndarray:
@@ -57,7 +57,7 @@ def braking_target(q: Sequence[float], qd: Sequence[float], decel: float) -> np.
 class PyBulletRobot(StreamingRobot):
     """Robot interface on a simulated arm. See the module docstring.
 
-    `servo`: the servo model's configuration (twin.servo_model.ServoConfig; its period must be this robot's;
+    `servo`: the servo model's configuration (twin.robot.servo_model.ServoConfig; its period must be this robot's;
     default: ServoConfig(period=period), the emulator's). The servo itself is `self.servo` (a ServoJ).
     """
 
@@ -80,7 +80,7 @@ class PyBulletRobot(StreamingRobot):
                 f"period ({period} s) must be a whole multiple of the arm's physics step ({arm.time_step} s)"
             )
         if servo is not None and not isinstance(servo, ServoConfig):
-            raise ValueError(f"servo must be a twin.servo_model.ServoConfig, got {type(servo).__name__}")
+            raise ValueError(f"servo must be a twin.robot.servo_model.ServoConfig, got {type(servo).__name__}")
         if servo is not None and abs(servo.period - period) > 1e-12:
             raise ValueError(f"servo.period ({servo.period} s) must be the robot's period ({period} s)")
         self.arm = arm
@@ -113,7 +113,7 @@ class PyBulletRobot(StreamingRobot):
         """The current state, without stepping and without raising."""
         q = self.arm.joint_positions()
         tcp = np.asarray(self.kinematics.fk(np.asarray(q)), dtype=float)
-        from twin.ur10 import matrix_to_pose
+        from twin.model.ur10 import matrix_to_pose
 
         return RobotState(
             timestamp=float(self.arm.time),

@@ -33,7 +33,7 @@ from typing import Callable, Sequence
 import numpy as np
 
 from twin.config import load_toml
-from twin.interfaces import (
+from twin.robot.interfaces import (
     NotRunning,
     ProtectiveStop,
     RobotMode,
@@ -113,7 +113,7 @@ class SafetyConfig:
 
 
 def _default_fk():
-    from twin import ur10  # late import: the kinematics module is another engineer's
+    from twin.model import ur10  # late import: the kinematics module is another engineer's
 
     return ur10.fk
 
@@ -171,7 +171,7 @@ def _name(enum_cls, v) -> str:
 class SafetyFilter:
     """Checks (and under jump_policy "scale" shortens) each joint command; keeps the last accepted one.
 
-    fk(q) -> 4x4 TCP transform in the base frame (default: twin.ur10.fk). `period` is the command period.
+    fk(q) -> 4x4 TCP transform in the base frame (default: twin.model.ur10.fk). `period` is the command period.
     """
 
     def __init__(self, config: SafetyConfig | None = None, period: float = 0.008, fk: Callable | None = None):

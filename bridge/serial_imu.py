@@ -35,7 +35,7 @@ import serial
 
 from bridge.imu_protocol import (BANNER_PREFIX, BAUD, MAX_LINE, ClockOffsetEstimator, DriftClockEstimator, Framer,
                                  SequenceTracker)
-from twin.interfaces import ImuSample
+from twin.robot.interfaces import ImuSample
 
 
 class ImuLinkLost(RuntimeError):
@@ -119,7 +119,7 @@ class SerialImuStats:
 
 
 class SerialImu:
-    """twin.interfaces.Imu over pyserial. The first open happens in the constructor and raises on failure."""
+    """twin.robot.interfaces.Imu over pyserial. The first open happens in the constructor and raises on failure."""
 
     def __init__(self, url: str | SerialImuConfig, **kwargs):
         self.config = cfg = url if isinstance(url, SerialImuConfig) else SerialImuConfig(url=url, **kwargs)
@@ -273,7 +273,7 @@ class SerialImu:
             if added:
                 self._cond.notify_all()
 
-    # ---- twin.interfaces.Imu
+    # ---- twin.robot.interfaces.Imu
     def read(self, timeout: float | None = None) -> ImuSample | None:
         """The oldest queued sample, waiting up to `timeout` s (None: config.read_timeout); None on timeout.
 

@@ -3,7 +3,7 @@
     rockwalk calibrate-mount --imu URL --ab M --hee M [--rest-s S] [--rock-s S] --out mount.toml
                              [--preset NAME] [--gravity quat|accel] [--motion-timeout S] [--force]
 
-Two recordings (twin.mount.calibrate_mount explains the method):
+Two recordings (twin.estimation.mount.calibrate_mount explains the method):
 1. rest: the apex caged at height hee, the object still at its equilibrium (the rod's foot B on the floor, phi = 0):
    gravity's direction in the sensor frame, and the gyro's zero-rate offset;
 2. small rocking: tilt the object a few degrees about that pose and let it rock freely: the rotation axis.
@@ -16,7 +16,6 @@ from __future__ import annotations
 
 import math
 import os
-import sys
 import tempfile
 import time
 from pathlib import Path
@@ -109,9 +108,9 @@ def run(args) -> int:
     import numpy as np
 
     from bridge.serial_imu import ImuLinkLost, SerialImu
-    from twin.geometry import load_preset
-    from twin.kinematics import ConeKinematics
-    from twin.mount import calibrate_mount, load_mount, rotation_angle
+    from twin.model.geometry import load_preset
+    from twin.model.kinematics import ConeKinematics
+    from twin.estimation.mount import calibrate_mount, load_mount, rotation_angle
 
     preset = load_preset(args.preset)
     kin = ConeKinematics(preset.geometry, args.ab)

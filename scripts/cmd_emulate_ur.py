@@ -31,9 +31,9 @@ def add_arguments(p) -> None:
                    help="initial joint angles of the bare arm, degrees (default: 0 -90 90 -90 -90 0; "
                         "not with --scene, where the joints hold the object at rest)")
     p.add_argument("--scene", action="store_true",
-                   help="back the emulator with the full twin (twin.scene.Scene: arm + caged object at rest)")
+                   help="back the emulator with the full twin (twin.sim.scene.Scene: arm + caged object at rest)")
     p.add_argument("--scene-config", default=None, metavar="TOML",
-                   help="scene settings file (twin.scene_config; default: the built-in defaults); with --scene")
+                   help="scene settings file (twin.sim.scene_config; default: the built-in defaults); with --scene")
     p.add_argument("--apex-height", type=float, default=None, metavar="M",
                    help=f"apex height above the floor at the rest pose, m (default {DEFAULT_APEX_HEIGHT}); with --scene")
     p.add_argument("--gui", action="store_true", help="open the PyBullet window (needs --scene and a display)")
@@ -105,8 +105,8 @@ def _check_args(args) -> None:
 
 
 def _build_scene(args):
-    from twin.scene import Scene
-    from twin.scene_config import SceneConfig, load_scene_config
+    from twin.sim.scene import Scene
+    from twin.sim.scene_config import SceneConfig, load_scene_config
 
     cfg = load_scene_config(args.scene_config) if args.scene_config else SceneConfig()
     cfg = cfg.with_(gui=bool(args.gui))
@@ -136,9 +136,9 @@ def run(args) -> int:
         closer = scene.close
     else:
         try:
-            from twin.arm_sim import Ur10Arm
+            from twin.sim.arm import Ur10Arm
         except ImportError as exc:
-            print(f"rockwalk emulate-ur: twin.arm_sim.Ur10Arm is not available ({exc})")
+            print(f"rockwalk emulate-ur: twin.sim.arm.Ur10Arm is not available ({exc})")
             return 1
         q0_deg = DEFAULT_Q0_DEG if args.q0_deg is None else args.q0_deg
         arm = Ur10Arm.standalone(q0=tuple(math.radians(d) for d in q0_deg))  # headless (DIRECT)

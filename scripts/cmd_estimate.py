@@ -54,9 +54,9 @@ def build(args):
     """(estimator, predictor) from the parsed arguments; raises ValueError on bad input."""
     import dataclasses
 
-    from twin.estimator import EstimatorConfig, RockingEstimator, load_estimator_config
-    from twin.mount import MountConfig, load_mount
-    from twin.zero_velocity import ZeroVelocityConfig, ZeroVelocityPredictor
+    from twin.estimation.estimator import EstimatorConfig, RockingEstimator, load_estimator_config
+    from twin.estimation.mount import MountConfig, load_mount
+    from twin.estimation.zero_velocity import ZeroVelocityConfig, ZeroVelocityPredictor
 
     _positive("ab", args.ab)
     _positive("hee", args.hee)

@@ -26,8 +26,8 @@ def add_arguments(p) -> None:
 def run(args) -> int:
     import numpy as np
 
-    from twin.dynamics import RockingModel, planar_period
-    from twin.geometry import load_preset
+    from twin.model.dynamics import RockingModel, planar_period
+    from twin.model.geometry import load_preset
 
     if not (0 < args.min_deg < args.max_deg < 90):
         raise ValueError("need 0 < --min-deg < --max-deg < 90")
@@ -41,7 +41,7 @@ def run(args) -> int:
         row = {"tilt_deg": float(a), "planar_model_period_s": planar_period(alpha),
                "model3d_period_s": m.linearised_period()}
         if args.twin and i % args.twin_every == 0:
-            from scripts.cmd_period import measure_period  # the PyBullet free-rocking experiment
+            from twin.experiments.free_rocking import measure_period  # the PyBullet free-rocking experiment
 
             row["twin_period_s"] = measure_period(alpha, ab=args.ab, preset=args.preset, damping=args.twin_damping,
                                                   holder=args.holder)["period_s"]

@@ -20,7 +20,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--tilt-deg", type=float, default=math.degrees(math.acos(1.26 / 1.35)),
                         help="tilt theta of the base normal from vertical, deg (default 21.0 = acos(1.26/1.35))")
     parser.add_argument("--source", choices=("model", "analytic"), default="model",
-                        help="motion: 'model' = the exact 3D rocking model with the apex held (twin.dynamics, "
+                        help="motion: 'model' = the exact 3D rocking model with the apex held (twin.model.dynamics, "
                              "default), 'analytic' = phi0 cos(2 pi t / period) rolling on a line")
     parser.add_argument("--ab", type=float, default=1.35, help="with --source model: apex distance from B, m")
     parser.add_argument("--preset", default="cad_1p04kg", help="with --source model: object preset")
@@ -31,7 +31,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--latency-ms", type=float, default=10.0, help="simulated sample latency, ms (default 10)")
     parser.add_argument("--mount-rpy-deg", nargs=3, type=float, default=None, metavar=("R", "P", "Y"),
                         help="IMU mounting, sensor-in-body, as roll, pitch, yaw in degrees: R_bs = Rz(Y) Ry(P) Rx(R) "
-                             "(twin.mount convention; default: sensor axes = body axes)")
+                             "(twin.estimation.mount convention; default: sensor axes = body axes)")
     parser.add_argument("--rest-s", type=float, default=0.0, metavar="S",
                         help="hold the object still at phi = 0 for S s, then push it so it rocks with amplitude "
                              "--rock-deg (what `rockwalk calibrate-mount` records; default 0: released at +rock)")
@@ -42,7 +42,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="rate at which the motion is evaluated and fed to the simulated BNO055 (its filters run "
                              "at it; a multiple of 100 keeps the polls on the grid), Hz (default 200)")
     parser.add_argument("--ideal-imu", action="store_true",
-                        help="an ideal BNO055 (twin.sim_imu SimImuConfig.ideal: exact orientation, no gyro filter, "
+                        help="an ideal BNO055 (twin.sim.imu SimImuConfig.ideal: exact orientation, no gyro filter, "
                              "sample age, scale error or drift; noise, zero-rate offset and quantisation stay)")
 
 
@@ -74,14 +74,14 @@ def _check(args) -> None:
 def run(args) -> int:
     _check(args)
     from bridge.imu_stream import ImuStreamer, PtySink, RestThenRelease, RockingMotion, TcpSink
-    from twin.mount import MountConfig
-    from twin.sim_imu import SimImuConfig
+    from twin.estimation.mount import MountConfig
+    from twin.sim.imu import SimImuConfig
 
     mount = (MountConfig() if args.mount_rpy_deg is None
              else MountConfig.from_rpy(*(math.radians(v) for v in args.mount_rpy_deg)))
 
     if args.source == "model":
-        from twin.motion import default_row1_motion
+        from twin.model.motion import default_row1_motion
 
         if not (math.isfinite(args.damping) and args.damping >= 0):
             raise ValueError(f"--damping must be >= 0, got {args.damping}")

@@ -30,10 +30,10 @@ def add_arguments(p) -> None:
 
 
 def build(args):
-    from twin.coarse_pipeline import coarse_displacement
-    from twin.dynamics import RockingModel
-    from twin.geometry import load_preset
-    from twin.planner import GaitPlanner, GaitSpec
+    from twin.model.coarse_pipeline import coarse_displacement
+    from twin.model.dynamics import RockingModel
+    from twin.model.geometry import load_preset
+    from twin.model.planner import GaitPlanner, GaitSpec
 
     preset = load_preset(args.preset)
     planner = GaitPlanner(preset.geometry)

@@ -1,7 +1,7 @@
 """Shared fixtures of the RTDE tests: a kinematic stand-in arm, loopback address allocation, the PyBullet arm.
 
 KinematicArm is ONLY for codec/protocol-level tests (it moves each joint towards its target at its speed
-cap, exactly). End-to-end tests use `pybullet_arm()`: twin.arm_sim.Ur10Arm, skipped while it does not exist.
+cap, exactly). End-to-end tests use `pybullet_arm()`: twin.sim.arm.Ur10Arm, skipped while it does not exist.
 """
 from __future__ import annotations
 
@@ -87,8 +87,8 @@ class KinematicArm:
 
 
 def pybullet_arm(q0: Sequence[float] = UR10_HOME):
-    """twin.arm_sim.Ur10Arm at q0 (skips the test while the module is not in the tree)."""
-    arm_sim = pytest.importorskip("twin.arm_sim", reason="twin.arm_sim.Ur10Arm not in the tree yet")
+    """twin.sim.arm.Ur10Arm at q0 (skips the test while the module is not in the tree)."""
+    arm_sim = pytest.importorskip("twin.sim.arm", reason="twin.sim.arm.Ur10Arm not in the tree yet")
     return arm_sim.Ur10Arm.standalone(q0=tuple(q0))
 
 
@@ -98,7 +98,6 @@ import json
 import subprocess
 import sys
 import threading
-import time
 from pathlib import Path
 
 REPO = Path(__file__).resolve().parents[1]
@@ -190,9 +189,9 @@ def _child_main(argv) -> int:
 
     if a.arm == "pybullet":
         try:
-            from twin.arm_sim import Ur10Arm
+            from twin.sim.arm import Ur10Arm
         except ImportError as exc:
-            print("READY " + json.dumps({"skip": f"twin.arm_sim.Ur10Arm not available: {exc}"}), flush=True)
+            print("READY " + json.dumps({"skip": f"twin.sim.arm.Ur10Arm not available: {exc}"}), flush=True)
             return 0
         arm = Ur10Arm.standalone(q0=UR10_HOME)
     else:

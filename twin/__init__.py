@@ -1,5 +1,12 @@
-"""twin: the world model and the decisions.
+"""twin: the world model and the decisions, in parts (docs/ARCHITECTURE.md):
 
-Pure-math modules (geometry, kinematics, planner, dynamics, ur10, estimator, controller) import no pybullet.
-The PyBullet scene and the simulated IMU live here too. twin never imports bridge.
+    model/        pure math: the cone, contact kinematics, gait planner, rocking dynamics, UR10 kinematics
+    sim/          the PyBullet scene, the simulated arm and IMU, the generated URDFs, the dissipation model
+    estimation/   the rocking-state estimator, zero-velocity prediction, IMU mount calibration (live data)
+    robot/        the Robot / Imu / Clock interfaces the controller talks to, blocking moves, the servoj law
+    control/      the rock-and-walk controller (uses model/, estimation/ and robot/ only)
+    experiments/  experiments run on the twin (free rocking, Fig. 5)
+    analysis/     signal analysis shared by experiments, runs and comparisons
+
+Nothing in twin imports bridge or scripts.
 """

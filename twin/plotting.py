@@ -10,8 +10,8 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-from twin.kinematics import ConeKinematics  # noqa: E402
-from twin.planner import GaitPlan  # noqa: E402
+from twin.model.kinematics import ConeKinematics  # noqa: E402
+from twin.model.planner import GaitPlan  # noqa: E402
 
 
 def _circle(ax, r, **kw):

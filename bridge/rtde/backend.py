@@ -3,13 +3,13 @@
     with RtdeRobot("127.0.0.2") as r:          # a non-loopback host needs armed=True
         st = r.sync()                          # blocks until the next data package (one period)
         r.servo_j(q)                           # through the safety filter, into the input registers
-        r.move_j(goal)                         # twin.robot_base.StreamingRobot on top of sync/servo_j
+        r.move_j(goal)                         # twin.robot.streaming.StreamingRobot on top of sync/servo_j
 
 Connection: bridge.rtde.client.RtdeClient (C1) on port 30004; output recipe OUTPUT_FIELDS at the controller
 rate (125 Hz CB3 / 500 Hz e-Series, from the controller version unless `period` is given), input recipe
 bridge.rtde.script.INPUT_NAMES; the program is rendered for that period and uploaded to port 30003.
 
-Errors (all twin.interfaces.RobotError): ProtectiveStop when the controller reports one (the controller has
+Errors (all twin.robot.interfaces.RobotError): ProtectiveStop when the controller reports one (the controller has
 stopped the arm; the host stops commanding), NotRunning when robot_mode is not RUNNING or runtime_state not
 PLAYING (e.g. the program ended: `restart_program()`), LinkLost when the link drops (EOF/reset: at once) or
 stalls (no package within the stall window: `stall_timeout` s or `stall_periods` periods; default max(2
@@ -25,28 +25,25 @@ stop and the controller's watchdog stops the arm.
 """
 from __future__ import annotations
 
-import math
 import threading
 import time
 from typing import Sequence
 
-import numpy as np
 
 from bridge.rtde import script as rs
 from bridge.rtde.client import RtdeClient, check_stall_arguments
 from bridge.safety import SafetyConfig, SafetyFilter, check_address_armed, check_state
-from twin.interfaces import (
+from twin.robot.interfaces import (
     CB3_PERIOD,
     E_SERIES_PERIOD,
     LinkLost,
     NotRunning,
-    ProtectiveStop,
     RobotError,
     RobotState,
     SafetyViolation,
 )
-from twin.robot_base import StreamingRobot
-from twin.servo_model import check_servo_parameters
+from twin.robot.streaming import StreamingRobot
+from twin.robot.servo_model import check_servo_parameters
 
 OUTPUT_FIELDS = (
     "timestamp",

@@ -7,7 +7,7 @@
         pkg = c.receive()          # next data package, FIFO; pkg["actual_q"], pkg.recipe_id, pkg.t_host
         c.send(inp, {"input_int_register_24": 7})
 
-Failures are typed: LinkLost (twin.interfaces) when the stream stalls (no 'U' within the stall window, by
+Failures are typed: LinkLost (twin.robot.interfaces) when the stream stalls (no 'U' within the stall window, by
 default max(2 periods, 0.25 s) of wall clock: see `stall_window`) or the link drops (EOF / reset: immediately); RecipeError (codec) when a recipe is refused, naming the
 NOT_FOUND / IN_USE fields; RtdeError for protocol violations. `reconnect()` re-does the handshake, every recipe
 and the start, in the same order. Every wait is bounded by `timeout`.
@@ -19,12 +19,12 @@ import logging
 import socket
 import threading
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Any, Iterable, Mapping, Sequence
 
 from bridge.rtde import codec
-from bridge.rtde.codec import PacketType, Recipe, RecipeError, RtdeError, TextMessage
-from twin.interfaces import LinkLost
+from bridge.rtde.codec import PacketType, Recipe, RtdeError, TextMessage
+from twin.robot.interfaces import LinkLost
 
 log = logging.getLogger(__name__)
 

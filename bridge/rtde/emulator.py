@@ -1,5 +1,5 @@
 """An emulated UR10 controller: RTDE (30004), dashboard (29999) and script upload (30003), backed by a
-twin.interfaces.SimulatedArm.
+twin.robot.interfaces.SimulatedArm.
 
     with UrEmulator(Ur10Arm(...), host="127.0.0.2") as emu:       # serving from construction on
         ...  # ur_rtde or bridge.rtde.client talk to 127.0.0.2
@@ -7,7 +7,7 @@ twin.interfaces.SimulatedArm.
 Time: one thread steps the simulation in real time, one controller period at a time (500 Hz for controller
 major >= 5, else 125 Hz): read the input registers, let the active register protocol (the emulated UR-side
 script) turn them into motion, advance the joint setpoint generator by one period (`MotionGenerator`; its servoj
-is twin.servo_model.ServoJ, the same law bridge.pybullet_backend.PyBulletRobot runs), `arm.set_joint_targets`,
+is twin.robot.servo_model.ServoJ, the same law bridge.pybullet_backend.PyBulletRobot runs), `arm.set_joint_targets`,
 `arm.step(period)`, then publish one data package to every started client whose frequency divides the rate.
 Every socket the emulator serves is non-blocking on the send side: a client that stops reading is dropped,
 it never stalls the simulation.
@@ -27,14 +27,12 @@ import collections
 import importlib
 import logging
 import math
-import os
 import re
 import select
 import socket
 import threading
 import time
-from dataclasses import dataclass
-from typing import Any, Callable, Mapping, Sequence
+from typing import Any, Mapping, Sequence
 
 import numpy as np
 from scipy.spatial.transform import Rotation
@@ -43,8 +41,8 @@ from bridge.rtde import codec, fields
 from bridge.rtde.codec import PacketType, Recipe, TextMessage
 from bridge.rtde.dashboard import TcpListener, serve_dashboard
 from bridge.rtde.protocols import RegisterProtocol, RtdeWatchdog, WATCHDOG_ACTIONS  # noqa: F401 (re-exported)
-from twin.interfaces import RobotMode, RuntimeState, SafetyMode, SimulatedArm
-from twin.servo_model import (  # noqa: F401 (SERVO_ACCEL_MAX re-exported)
+from twin.robot.interfaces import RobotMode, RuntimeState, SafetyMode, SimulatedArm
+from twin.robot.servo_model import (  # noqa: F401 (SERVO_ACCEL_MAX re-exported)
     GAIN_RANGE,
     LOOKAHEAD_RANGE,
     SERVO_ACCEL_MAX,
@@ -52,7 +50,7 @@ from twin.servo_model import (  # noqa: F401 (SERVO_ACCEL_MAX re-exported)
     ServoConfig,
     ServoJ,
 )
-from twin.trajectory import JointTrajectory, LineTrajectory, joint_path_for_line
+from twin.robot.trajectory import JointTrajectory, LineTrajectory, joint_path_for_line
 
 log = logging.getLogger(__name__)
 
@@ -67,7 +65,7 @@ JOINT_MODE_RUNNING = 253
 #: rad/s^2 for every program stop the controller makes by itself (dashboard stop/pause, stop script, RTDE
 #: watchdog). The real controller's ramp is not published; this is the emulator's assumption.
 PROGRAM_STOP_DECEL = 10.0
-#: servoj parameter ranges (URScript manual) and the servo's acceleration cap: twin.servo_model's (the one servo
+#: servoj parameter ranges (URScript manual) and the servo's acceleration cap: twin.robot.servo_model's (the one servo
 #: law of the twin and the emulator; SERVO_ACCEL_MAX = 40 rad/s^2 is an assumption, see that module)
 SERVO_LOOKAHEAD_RANGE = LOOKAHEAD_RANGE  # s
 SERVO_GAIN_RANGE = GAIN_RANGE
@@ -90,7 +88,7 @@ def parse_controller_version(v: str | Sequence[int]) -> tuple[int, int, int, int
     return tuple(nums)  # type: ignore[return-value]
 
 
-# ---- kinematics (twin.ur10 when present, else the DH model of REFERENCE s5) ---------------------------------
+# ---- kinematics (twin.model.ur10 when present, else the DH model of REFERENCE s5) ---------------------------------
 def pose_to_matrix(pose: Sequence[float]) -> np.ndarray:
     m = np.eye(4)
     m[:3, 3] = pose[:3]
@@ -138,14 +136,14 @@ def _dls_ik(target: np.ndarray, q_ref: Sequence[float], fk=_dh_fk, iters: int = 
 
 
 class Kinematics:
-    """FK/IK for the emulated arm: twin.ur10 (forward kinematics and ik_nearest) if importable, else DH + DLS."""
+    """FK/IK for the emulated arm: twin.model.ur10 (forward kinematics and ik_nearest) if importable, else DH + DLS."""
 
     def __init__(self):
         self.source = "DH model (REFERENCE s5) + damped least squares"
         self._fk = _dh_fk
         self._ik = lambda t, q_ref: _dls_ik(t, q_ref)
         try:
-            ur10 = importlib.import_module("twin.ur10")
+            ur10 = importlib.import_module("twin.model.ur10")
         except ImportError:
             return
         fk = next((getattr(ur10, n) for n in ("fk", "forward", "forward_kinematics") if hasattr(ur10, n)), None)
@@ -155,7 +153,7 @@ class Kinematics:
         if ik is not None:
             self._ik = ik
         if fk is not None or ik is not None:
-            self.source = "twin.ur10"
+            self.source = "twin.model.ur10"
 
     def fk(self, q: Sequence[float]) -> np.ndarray:
         return self._fk(q)
@@ -168,11 +166,11 @@ class Kinematics:
 class MotionGenerator:
     """What the UR controller does between the script and the joints: one setpoint per period.
 
-    Modes: hold, movej / movel (trajectories of twin.trajectory), servoj (track the streamed target through
-    twin.servo_model.ServoJ), speedj (ramp to a joint velocity with the given acceleration), stop (ramp the
+    Modes: hold, movej / movel (trajectories of twin.robot.trajectory), servoj (track the streamed target through
+    twin.robot.servo_model.ServoJ), speedj (ramp to a joint velocity with the given acceleration), stop (ramp the
     velocity to zero with the given deceleration: ServoJ.brake, then hold).
 
-    servoj is twin.servo_model's law (an approximation of UR's: a critically damped second-order filter per joint
+    servoj is twin.robot.servo_model's law (an approximation of UR's: a critically damped second-order filter per joint
     of lag lookahead_time + 1/gain, exact in discrete time, capped at the joint speed and `servo_accel_max`, a
     fixed target never passed; see that module). bridge.pybullet_backend.PyBulletRobot runs the same ServoJ, so
     a servo stream gives the same target_q sequence on the twin and on the emulator.

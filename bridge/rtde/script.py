@@ -29,11 +29,11 @@ import string
 import time
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Mapping, Sequence
+from typing import Any, Mapping
 
 from bridge.rtde.protocols import RegisterProtocol
 from bridge.safety import check_address_armed
-from twin.interfaces import CB3_PERIOD, LinkLost, RobotError
+from twin.robot.interfaces import CB3_PERIOD, LinkLost, RobotError
 
 SCRIPT_PATH = Path(__file__).resolve().parent / "rockwalk_servo.script"
 PROGRAM_NAME = "rockwalk_servo"

@@ -1,0 +1,1 @@
+"""Signal analysis (pure): periods, damped-oscillation fits, swing extremes."""

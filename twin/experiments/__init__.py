@@ -1,0 +1,1 @@
+"""Experiments run on the twin: the free-rocking period (paper Fig. 5)."""
