@@ -5,7 +5,7 @@ world frame, accel = kinematic acceleration of the sensor point). The exact 3D m
 twin.model.motion.ModelMotion (what `rockwalk imu-emulate` streams by default). `RockingMotion` is a small analytic one:
 the rim rolls without slipping along a straight line with constant heading psi and tilt theta while the spin
 (rocking) angle follows phi(t) = phi0 cos(2 pi t / T), in the convention R = Rz(psi) Rz(pi/2) Ry(theta) Rz(phi)
-(REFERENCE s3), all derivatives analytic. (The real gait also precesses, psi(t), because the apex is held; this one
+(docs/sources.md s3), all derivatives analytic. (The real gait also precesses, psi(t), because the apex is held; this one
 does not.) `RestThenRelease` holds either still at phi = 0 for a while, then pushes it into rocking (the two
 recordings of a mount calibration).
 

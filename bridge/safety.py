@@ -43,7 +43,7 @@ from twin.robot.interfaces import (
     SafetyViolation,
 )
 
-#: UR10 (CB3) joint speed maxima, rad/s, base..wrist3 (REFERENCE section 5).
+#: UR10 (CB3) joint speed maxima, rad/s, base..wrist3 (docs/sources.md s5).
 UR10_JOINT_SPEED_MAX = (2.094, 2.094, 3.14, 3.14, 3.14, 3.14)
 TWO_PI = 2.0 * math.pi
 JUMP_POLICIES = ("reject", "scale")

@@ -131,3 +131,18 @@ def test_the_checker_sees_a_violation(tmp_path):
     parts = [p for module, names, _ in _imports(f) for p in _twin_part(module, names)]
     assert parts == ["sim"]
     assert "pybullet" in [m for m, _, _ in _imports(f)]
+
+
+def test_no_file_cites_a_path_outside_the_repository():
+    """Citations point into the repository (docs/sources.md), never at a file a clone does not have."""
+    files = subprocess.run(["git", "ls-files"], cwd=ROOT, capture_output=True, text=True, check=True).stdout.split()
+    bad = []
+    for f in files:
+        path = ROOT / f
+        if path.suffix in (".png", ".gif", ".mp4") or not path.is_file():
+            continue
+        text = path.read_text(errors="replace")
+        for needle in ("REFERENCE" + ".md", "REFERENCE" + " s", "../" + "shared", "/work/"):
+            if needle in text:
+                bad.append(f"{f}: {needle}")
+    assert bad == []

@@ -3,7 +3,7 @@
   Universal Robots UR10 (CB3) for the rock-and-walk twin: kinematics, inertia, limits, primitive shapes.
 
   PROVENANCE (every number below carries a tag):
-    [K]  kinematics: the UR10 DH parameters (REFERENCE.md s5; UniversalRobots/Universal_Robots_ROS2_Description
+    [K]  kinematics: the UR10 DH parameters (docs/sources.md s5; UniversalRobots/Universal_Robots_ROS2_Description
          config/ur10/default_kinematics.yaml, same values as ros-industrial/universal_robot ur_description):
            d1 0.1273, a2 -0.612, a3 -0.5723, d4 0.163941, d5 0.1157, d6 0.0922 m,
            alpha pi/2, 0, 0, pi/2, -pi/2, 0.
@@ -34,7 +34,7 @@
          load with URDF_USE_INERTIA_FROM_FILE).
     [P]  PyBullet: frames that ROS leaves without <inertial> (base_link, base, flange, tool0) get an explicit
          zero mass here; otherwise PyBullet 3.2.7 gives each 1 kg and unit inertia (and prints a warning),
-         which would hang 2 kg of phantom payload on the wrist. Joint damping and friction 0 (REFERENCE s6).
+         which would hang 2 kg of phantom payload on the wrist. Joint damping and friction 0 (docs/sources.md s6).
 
   FRAMES: base_link is the REP-103 mounting frame (x forward); base_link_inertia and base are base_link turned
   by pi about z, i.e. the UR controller's Base frame (DH frame 0). tool0 in base equals UR's own forward

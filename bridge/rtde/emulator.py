@@ -54,7 +54,7 @@ from twin.robot.trajectory import JointTrajectory, LineTrajectory, joint_path_fo
 
 log = logging.getLogger(__name__)
 
-# UR10 limits (REFERENCE s5)
+# UR10 limits (docs/sources.md s5)
 QD_MAX = np.array(UR10_JOINT_SPEED_MAX)
 UR10_DH = {
     "d": (0.1273, 0.0, 0.0, 0.163941, 0.1157, 0.0922),
@@ -88,7 +88,7 @@ def parse_controller_version(v: str | Sequence[int]) -> tuple[int, int, int, int
     return tuple(nums)  # type: ignore[return-value]
 
 
-# ---- kinematics (twin.model.ur10 when present, else the DH model of REFERENCE s5) ---------------------------------
+# ---- kinematics (twin.model.ur10 when present, else the DH model of docs/sources.md s5) ---------------------------------
 def pose_to_matrix(pose: Sequence[float]) -> np.ndarray:
     m = np.eye(4)
     m[:3, 3] = pose[:3]
@@ -139,7 +139,7 @@ class Kinematics:
     """FK/IK for the emulated arm: twin.model.ur10 (forward kinematics and ik_nearest) if importable, else DH + DLS."""
 
     def __init__(self):
-        self.source = "DH model (REFERENCE s5) + damped least squares"
+        self.source = "DH model (docs/sources.md s5) + damped least squares"
         self._fk = _dh_fk
         self._ik = lambda t, q_ref: _dls_ik(t, q_ref)
         try:

@@ -19,7 +19,7 @@ from bridge.safety import (
 )
 from twin.robot.interfaces import NotRunning, ProtectiveStop, RobotState, RuntimeState, SafetyMode, SafetyViolation, RobotMode
 
-# UR10 DH (REFERENCE section 5), written out here so the filter is tested against an independent FK
+# UR10 DH (docs/sources.md s5), written out here so the filter is tested against an independent FK
 _D = (0.1273, 0.0, 0.0, 0.163941, 0.1157, 0.0922)
 _A = (0.0, -0.612, -0.5723, 0.0, 0.0, 0.0)
 _ALPHA = (math.pi / 2, 0.0, 0.0, math.pi / 2, -math.pi / 2, 0.0)

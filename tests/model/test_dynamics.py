@@ -154,7 +154,7 @@ def test_zero_length_move_equals_fixed_apex(model):
 
 def test_relocation_about_contact_keeps_lateral_no_slip_and_pumps(model):
     """An arc move about the contact: no radial slip needed (v_A is perpendicular to A'G at the start), and the
-    yaw-roll coupling moves the rim angle outward (REFERENCE s10): the next amplitude grows."""
+    yaw-roll coupling moves the rim angle outward (docs/sources.md s10): the next amplitude grows."""
     rock = math.radians(14)
     t_end = model.step_duration(rock)
     kin = model.kin

@@ -10,7 +10,7 @@ from twin.sim.arm import Ur10Arm
 from twin.robot.interfaces import SimulatedArm
 
 G = 9.81
-# REFERENCE.md s5 (Universal_Robots_ROS2_Description physical_parameters.yaml): masses and centres of mass in
+# docs/sources.md s5 (Universal_Robots_ROS2_Description physical_parameters.yaml): masses and centres of mass in
 # the ROS link frames, shoulder .. wrist_3. Written out here, independently of urdf/ur10.urdf.
 MASSES = (7.1, 12.7, 4.27, 2.0, 2.0, 0.365)
 COMS = ((0.021, -0.027, 0.0), (-0.232, 0.0, 0.158), (-0.3323, 0.0, 0.068),

@@ -13,7 +13,7 @@ from twin.sim.arm import LINK_NAMES
 from twin.model.ur10 import JOINT_NAMES, UR10
 
 PATH = urdf.path("ur10.urdf")
-# REFERENCE.md s5 (ROS2 description physical_parameters.yaml), written out independently of the URDF
+# docs/sources.md s5 (ROS2 description physical_parameters.yaml), written out independently of the URDF
 MASSES = {"shoulder_link": 7.1, "upper_arm_link": 12.7, "forearm_link": 4.27, "wrist_1_link": 2.0,
           "wrist_2_link": 2.0, "wrist_3_link": 0.365, "base_link_inertia": 4.0}
 COMS = {"shoulder_link": (0.021, -0.027, 0.0), "upper_arm_link": (-0.232, 0.0, 0.158),
@@ -109,7 +109,7 @@ def test_limits_match_the_parameters(model):
         assert (lim.lower, lim.upper) == pytest.approx((UR10.q_min[i], UR10.q_max[i]), abs=1e-15)
         assert lim.velocity == pytest.approx(UR10.qd_max[i], abs=1e-15)
         assert lim.effort == UR10.effort_max[i]
-    # REFERENCE s5 in its own words
+    # docs/sources.md s5 in its own words
     assert [model.joint_map[n].limit.effort for n in JOINT_NAMES] == [330, 330, 150, 56, 56, 56]
     np.testing.assert_allclose([model.joint_map[n].limit.velocity for n in JOINT_NAMES],
                                [2.094, 2.094, 3.14, 3.14, 3.14, 3.14], atol=2e-3)
@@ -177,7 +177,7 @@ def test_mass_properties(model, bullet):
         assert model.link_map[name].inertial.mass == m
     for name, com in COMS.items():
         np.testing.assert_allclose(model.link_map[name].inertial.origin[:3, 3], com, atol=0)
-    # inertial-frame rotations of REFERENCE s5: shoulder roll pi/2, wrist_1 roll pi/2, wrist_2 roll -pi/2
+    # inertial-frame rotations of docs/sources.md s5: shoulder roll pi/2, wrist_1 roll pi/2, wrist_2 roll -pi/2
     for name, roll in (("shoulder_link", math.pi / 2), ("wrist_1_link", math.pi / 2), ("wrist_2_link", -math.pi / 2),
                        ("upper_arm_link", 0.0), ("forearm_link", 0.0), ("wrist_3_link", 0.0)):
         np.testing.assert_allclose(model.link_map[name].inertial.origin[:3, :3], _rx(roll)[:3, :3], atol=1e-15)

@@ -1,4 +1,4 @@
-"""A re-run of the authors' coarse numerical pipeline behind the paper's dpred (REFERENCE section 4).
+"""A re-run of the authors' coarse numerical pipeline behind the paper's dpred (docs/sources.md s4).
 
 The published dpred came from: the velocity field of Eq. (1) sampled on a 10 x 80 grid over the annulus (10 radii
 between the inner and outer circle, 80 polar angles), interpolated (natural-neighbour in MATLAB), integrated with

@@ -2,7 +2,7 @@
 
 The object is an oblique circular cone (paper Sec. III): a circular rim of radius R (the base), and a rod from the
 rim point B to beyond the apex A, the point the robot cages. Positions are in the *body frame* used throughout the
-project (the authors' later convention, REFERENCE section 3):
+project (the authors' later convention, docs/sources.md s3):
 
     origin at the disk centre D, base in the x-y plane, base normal +z on the rod's side,
     B = (R, 0, 0), the rod leaves B along  (-sin(rod_tilt), 0, cos(rod_tilt))  (rod_tilt = 0: normal to the base,

@@ -1,6 +1,6 @@
 """Exact contact kinematics of the rocking cone (paper Sec. IV-A).
 
-Convention (REFERENCE section 3; body frame of twin.model.geometry):
+Convention (docs/sources.md s3; body frame of twin.model.geometry):
 
     world-from-body rotation  R = Rz(psi) Rz(pi/2) Ry(theta) Rz(phi)
     psi   heading (precession), theta nutation (tilt of the base normal from vertical, 0 = lying flat),

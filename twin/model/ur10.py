@@ -46,7 +46,7 @@ _SINGULAR_S5 = 1e-7
 class UrParams:
     """DH parameters (m) and joint limits (rad, rad/s, N m) of a UR arm. Default: UR10 (CB3).
 
-    Sources (REFERENCE.md s5): Universal_Robots_ROS2_Description config/ur10/default_kinematics.yaml (DH) and
+    Sources (docs/sources.md s5): Universal_Robots_ROS2_Description config/ur10/default_kinematics.yaml (DH) and
     config/ur10/joint_limits.yaml (limits; UR10 CB3 user manual v3.13). Elbow limited to +-pi as in ROS and in
     urdf/ur10.urdf: the real elbow cannot pass about +-pi, and every IK branch has |q3| <= pi anyway.
     """

@@ -59,7 +59,7 @@ from twin.robot.interfaces import CB3_PERIOD
 #: servoj parameter ranges the controller accepts (URScript manual)
 LOOKAHEAD_RANGE = (0.03, 0.2)  # s
 GAIN_RANGE = (100.0, 2000.0)
-#: UR10 joint speed maxima, rad/s, base..wrist3 (REFERENCE section 5): the servo's speed caps by default
+#: UR10 joint speed maxima, rad/s, base..wrist3 (docs/sources.md s5): the servo's speed caps by default
 UR10_JOINT_SPEED_MAX = (2.094, 2.094, 3.14, 3.14, 3.14, 3.14)
 #: joint acceleration cap of the modelled servoj, rad/s^2 (an assumption: see the module docstring)
 SERVO_ACCEL_MAX = 40.0

@@ -30,7 +30,7 @@ import numpy as np
 from twin.robot.interfaces import RobotError, RobotState, RobotTimeout, SafetyViolation
 from twin.robot.trajectory import JointTrajectory, LineTrajectory, joint_path_for_line, positive_number
 
-#: UR10 joint speed maxima, rad/s (REFERENCE section 5); the default caps if a backend gives none.
+#: UR10 joint speed maxima, rad/s (docs/sources.md s5); the default caps if a backend gives none.
 UR10_JOINT_SPEED_MAX = (2.094, 2.094, 3.14, 3.14, 3.14, 3.14)
 
 

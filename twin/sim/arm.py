@@ -4,7 +4,7 @@ The scene owns the PyBullet client; `Ur10Arm(client, ...)` loads urdf/ur10.urdf 
 makes its own DIRECT client with gravity and a floor (tests, benchmarks) and closes it in `close()`.
 
 Servo: every joint is always under POSITION_CONTROL with its URDF effort limit as the force and a speed cap as
-`maxVelocity` (REFERENCE s6: without them PyBullet applied 528 N m and 6.25 rad/s on a UR joint). PyBullet's
+`maxVelocity` (docs/sources.md s6: without them PyBullet applied 528 N m and 6.25 rad/s on a UR joint). PyBullet's
 position motor is a velocity servo: each step it asks for the joint speed
     v = clip(kp * (q_target - q) / time_step + kd * (0 - qd) + qd, -qd_max, qd_max)      (kd = 1: v = kp e / dt)
 and pushes towards it with at most effort * time_step of impulse. kp = time_step / servo_time_constant, so the
@@ -148,7 +148,7 @@ class Ur10Arm:
         self.effort_max = np.array([joint_by_name[n][10] for n in JOINT_NAMES])
         self.qd_max = np.array([joint_by_name[n][11] for n in JOINT_NAMES])
 
-        # REFERENCE s6: bodies start with linear/angular damping 0.04; joint damping must be 0 too
+        # docs/sources.md s6: bodies start with linear/angular damping 0.04; joint damping must be 0 too
         for link in range(-1, p.getNumJoints(self.body, physicsClientId=client)):
             p.changeDynamics(
                 self.body, link, linearDamping=0.0, angularDamping=0.0, jointDamping=0.0, physicsClientId=client

@@ -1,6 +1,6 @@
 """The twin's one-parameter dissipation model: a viscous damper about the apex-contact axis (pure numpy).
 
-Why this model: PyBullet's rolling friction locked the object once the pivot squeezed it (REFERENCE s10), and
+Why this model: PyBullet's rolling friction locked the object once the pivot squeezed it (docs/sources.md s10), and
 contact damping is tied to the solver. While the object rocks with the apex A held and the rim rolling without
 slip at G, its angular velocity is along the line A-G, so a torque
 
@@ -9,7 +9,7 @@ slip at G, its angular velocity is along the line A-G, so a torque
 opposes exactly the rocking and nothing else (no torque about the other axes, hence no force on a still object).
 It removes power c (omega . a_hat)^2 >= 0. c = 0 makes the twin loss-free.
 
-Calibration of the default c (REFERENCE s10 reported ~0.69 per rock for c = 0.075 N m s/rad): "per rock" here is
+Calibration of the default c (docs/sources.md s10 reported ~0.69 per rock for c = 0.075 N m s/rad): "per rock" here is
 one half-period swing from one extreme of the rocking angle phi to the other, and the decay is |phi_k+1| / |phi_k|
 of successive extremes. `benchmarks/bench_twin.py --calibrate` measures it in the scene for the Table I row 1
 hold (AB 1.35 m, hee 1.26 m, caged, 10 deg release), and DEFAULT_DAMPING is the value whose measured decay is

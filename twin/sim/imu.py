@@ -22,9 +22,9 @@ Timing (each effect can be switched off):
 - Sample age: the BNO055 runs its fusion on its own 100 Hz clock and the Arduino library's MANUAL update mode
   reads whatever the last fusion cycle left in the registers, so the state of a sample is *older* than its poll
   by a random age, uniform in [0, sample_age_max) and independent per sample (default 10 ms: one fusion
-  period; REFERENCE s8). The state at poll - age is linearly interpolated between the physics updates (the
+  period; docs/sources.md s8). The state at poll - age is linearly interpolated between the physics updates (the
   quaternion by normalised lerp). 0 switches it off.
-- Gyro low-pass: in fusion modes the BNO055's gyro runs at 32 Hz bandwidth (REFERENCE s8). Its filter type is
+- Gyro low-pass: in fusion modes the BNO055's gyro runs at 32 Hz bandwidth (docs/sources.md s8). Its filter type is
   not published; it is modelled as a 2nd-order Butterworth (bilinear transform, pre-warped, at the update
   rate), whose low-frequency group delay is sqrt(2) / (2 pi f_c) = 7.0 ms at 32 Hz. The fusion integrates
   the filtered rate, so the quaternion lags too. `gyro_bandwidth = 0` switches it off.
@@ -55,7 +55,7 @@ What each field models:
   the ACC_DATA registers read) + accel_offset (fixed) + the residual offset process, through the accelerometer's
   low-pass, + white noise of density accel_noise_density over accel_bandwidth, quantised to 0.01 m/s^2.
   Accelerometer low-pass: in fusion modes the BNO055's accelerometer runs at 4 g range, 62.5 Hz bandwidth
-  (REFERENCE s8); modelled like the gyro's as a 2nd-order Butterworth at accel_bandwidth (bilinear, pre-warped,
+  (docs/sources.md s8); modelled like the gyro's as a 2nd-order Butterworth at accel_bandwidth (bilinear, pre-warped,
   designed for the update rate), low-frequency group delay sqrt(2) / (2 pi f_c) = 3.60 ms at 62.5 Hz
   (`SimImuConfig.accel_group_delay`). Both the accel output and the fusion's tilt correction see the filtered
   specific force (so a 2 ms contact jolt reads the same whether the sensor is fed every 1 ms or every 2 ms).

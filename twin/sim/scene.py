@@ -18,7 +18,7 @@ child link of tool0 in the arm's multibody (SceneConfig.cage_mount "link": p.ste
 `scene.arm` is a twin.robot.interfaces.SimulatedArm whose `step(duration)` steps the whole scene, so the bridge's
 PyBullet backend and the RTDE emulator drive the arm without knowing about the object.
 
-Settings per REFERENCE s6/s10: linear/angular/joint damping 0, restitution 0, implicit cylinder, inertia from
+Settings per docs/sources.md s6/s10: linear/angular/joint damping 0, restitution 0, implicit cylinder, inertia from
 file, rolling/spinning friction 0, contactERP 0 (a rigid pivot plus a non-slipping contact otherwise lets the
 squeeze force grow without bound), deterministic overlapping pairs (same commands -> same trajectory). The rod-ring
 pair of the cage has its own friction (0.8) and a stiff contact with ERP 0.2 (SceneConfig.cage_*): with

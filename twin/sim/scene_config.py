@@ -29,7 +29,7 @@ class SceneConfig:
     # 50: the caged rod's losses are converged (50 vs 100 iterations: 1.4 vs 1.5 % over 3 periods at 3 deg);
     # at 20 the first-wave ring contact was under-converged (0.9 % vs 2.9 % at 50: an artefact). Periods equal.
     solver_iterations: int = 50
-    contact_erp: float = 0.0  # 0: no positional push-out of contacts (REFERENCE s10: keeps squeeze physical)
+    contact_erp: float = 0.0  # 0: no positional push-out of contacts (docs/sources.md s10: keeps squeeze physical)
     floor_friction: float = 1.0  # PyBullet multiplies it with the object's lateral friction (0.6 in its URDF)
     gravity: float = 9.81  # m/s^2
     # the arm: base on a pedestal, pose in the world (the floor is z = 0)
@@ -39,7 +39,7 @@ class SceneConfig:
     arm_base_yaw: float = math.pi / 2  # rad; +pi/2 points the base x axis along world +y (towards the walk)
     pedestal: bool = True  # a box under the base, from the floor to arm_base_position z
     # the cage (urdf/end_effector.urdf's geometry is generated from these numbers)
-    cage_hole_diameter: float = 0.06  # m, REFERENCE s2
+    cage_hole_diameter: float = 0.06  # m, docs/sources.md s2
     cage_standoff: float = 0.2  # m, hole centre distance from the tool0 flange along tool z
     cage_capsules: int = 32  # ring segments (implicit cylinders; capsules once): 12 let the rod slide to a corner
     cage_thickness: float = 0.01  # m, plate thickness = ring segment diameter
