@@ -17,7 +17,7 @@ Prints per case and variant: phi RMS error (at the instant each estimate describ
 error (announced - true, zeros with amplitude >= 8 deg) mean and sd of predictor v1, v2 (lead 50 ms) and the
 tuned threshold trigger, and the cost per sample of v2 (filter + predictor, median over runs).
 
-    cd /work/main && PYTHONPATH=. /work/venv/bin/python benchmarks/bench_estimator.py [--seeds N] [--quick]
+    python benchmarks/bench_estimator.py [--seeds N] [--quick]
 """
 from __future__ import annotations
 

@@ -1,6 +1,6 @@
 """RTDE over loopback: packets lost, period jitter and command round trip, client vs `rockwalk emulate-ur`.
 
-    PYTHONPATH=. /work/venv/bin/python benchmarks/bench_rtde.py --seconds 60 [--rate 125] [--scene]
+    python benchmarks/bench_rtde.py --seconds 60 [--rate 125] [--scene]
 
 The emulator runs as its own process (the CLI, PyBullet arm; --scene: the whole twin), as a controller would.
 Figures printed:

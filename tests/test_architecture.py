@@ -142,7 +142,7 @@ def test_no_file_cites_a_path_outside_the_repository():
         if path.suffix in (".png", ".gif", ".mp4") or not path.is_file():
             continue
         text = path.read_text(errors="replace")
-        for needle in ("REFERENCE" + ".md", "REFERENCE" + " s", "../" + "shared", "/work/"):
+        for needle in ("REFERENCE" + ".md", "REFERENCE" + " s", "../" + "shared", "/" + "work/"):
             if needle in text:
                 bad.append(f"{f}: {needle}")
     assert bad == []
