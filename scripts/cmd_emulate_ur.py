@@ -152,7 +152,7 @@ def run(args) -> int:
         closer()
         raise
     v = ".".join(str(x) for x in emu.controller_version)
-    print(f"emulating a UR10, controller {v}, {emu.frequency:g} Hz, kinematics: {emu.kin.source}")
+    print(f"emulating a UR10, controller {v}, {emu.frequency:g} Hz, kinematics: twin.model.ur10")
     print(f"  backed by {desc}")
     print(f"  programs: {', '.join(c.name for c in emu.protocol_classes)}")
     print(f"  RTDE      {args.host}:{emu.ports['rtde']}")
@@ -168,7 +168,7 @@ def run(args) -> int:
                 last = time.monotonic()
                 q = " ".join(f"{math.degrees(x):7.2f}" for x in emu.actual_q)
                 obj = f" phi_deg={math.degrees(arm.phi):6.2f}" if scene is not None else ""
-                print(f"t={arm.time:8.2f}s clients={len(emu._sessions)} sent={emu.packages_sent} "
+                print(f"t={arm.time:8.2f}s clients={emu.clients} sent={emu.packages_sent} "
                       f"overruns={emu.overruns} runtime_state={emu.runtime_state} q_deg=[{q}]{obj}", flush=True)
     except KeyboardInterrupt:
         print("stopping", flush=True)

@@ -198,16 +198,16 @@ def _child_main(argv) -> int:
         arm = KinematicArm()
     emu = UrEmulator(arm, host=a.host, frequency=a.frequency, controller_version=a.controller_version)
     print("READY " + json.dumps({"host": a.host, "ports": emu.ports, "frequency": emu.frequency,
-                                 "arm": type(arm).__name__, "kinematics": emu.kin.source}), flush=True)
+                                 "arm": type(arm).__name__}), flush=True)
 
     def state():
         with emu._lock:
             return {"actual_q": list(emu.actual_q), "target_q": [float(x) for x in emu.motion.q],
                     "time": arm.time, "runtime_state": emu.runtime_state, "safety_mode": emu.safety_mode,
                     "robot_mode": emu.robot_mode, "ticks": emu.ticks, "overruns": emu.overruns,
-                    "scripts": emu.scripts_received, "mode": emu.motion.mode,
+                    "scripts": emu.scripts_received, "mode": emu.motion.mode.value,
                     "protocol": emu.script_protocol.name if emu.script_protocol else None,
-                    "sessions": len(emu._sessions), "max_lateness": emu.max_lateness}
+                    "sessions": emu.clients, "max_lateness": emu.max_lateness}
 
     actions = {"protective_stop": emu.inject_protective_stop, "estop": emu.inject_emergency_stop,
                "release_estop": emu.release_emergency_stop, "drop": emu.drop_link, "stall": emu.stall,

@@ -8,17 +8,30 @@ client uploads on port 30003 through one). It lives here, not in the emulator, s
 when the watched RTDE input is not *updated* -- a data package containing it arrives, whatever its value -- at
 least once every 1/min_frequency s, the action is taken: "stop" stops the program, "pause" pauses it, "ignore"
 does nothing. All watchdogs are removed when the program stops. It counts controller periods, so it is exact in
-controller time and deterministic in tests.
+controller time and deterministic in tests. `RtdeWatchdogs` is the controller's set of them (one per input,
+the trips recorded), run by the emulator once per period while a program plays.
 """
 from __future__ import annotations
 
+import collections
+import enum
 import math
 from typing import TYPE_CHECKING, Any, Mapping
 
 if TYPE_CHECKING:  # only for annotations: importing this module never imports the emulator
     from bridge.rtde.emulator import UrEmulator
 
-WATCHDOG_ACTIONS = ("ignore", "pause", "stop")
+
+class WatchdogAction(enum.StrEnum):
+    """rtde_set_watchdog's action. A str enum because URScript names it with a string ("stop"): a member
+    compares equal to that string, and the URScript text round-trips through `WatchdogAction(text)`."""
+
+    IGNORE = "ignore"
+    PAUSE = "pause"
+    STOP = "stop"
+
+
+WATCHDOG_ACTIONS = tuple(a.value for a in WatchdogAction)  # ("ignore", "pause", "stop")
 
 
 class RegisterProtocol:
@@ -60,7 +73,7 @@ class RtdeWatchdog:
     in a row without a full window passing; the emulator acts on "stop" and "pause" at the first trip.
     """
 
-    def __init__(self, variable: str, min_frequency: float, action: str = "pause"):
+    def __init__(self, variable: str, min_frequency: float, action: str = WatchdogAction.PAUSE):
         if not isinstance(variable, str) or not variable:
             raise ValueError(f"variable_name must be an RTDE input name, got {variable!r}")
         if isinstance(min_frequency, bool) or not isinstance(min_frequency, (int, float)) \
@@ -71,7 +84,7 @@ class RtdeWatchdog:
             raise ValueError(f"action must be one of {WATCHDOG_ACTIONS}, got {action!r}")
         self.variable = variable
         self.min_frequency = float(min_frequency)
-        self.action = action
+        self.action = WatchdogAction(action)
         self.window = 1.0 / self.min_frequency  # s
         self.missed = 0  # periods since the last update (or since the watchdog was set)
         self.trips = 0
@@ -91,4 +104,44 @@ class RtdeWatchdog:
         return False
 
 
-__all__ = ["RegisterProtocol", "RtdeWatchdog", "WATCHDOG_ACTIONS"]
+class RtdeWatchdogs:
+    """The controller's RTDE watchdogs: at most one per input variable, advanced together once per period.
+
+    `period(updated, dt, now)` advances every watchdog (`updated`: the input names some client package carried
+    this period) and returns the first one whose trip calls for action ("stop" or "pause"), or None; every trip,
+    "ignore" included, is recorded in `trips` as (controller time, variable, action), newest last.
+    """
+
+    def __init__(self, max_trips: int = 1000):
+        self.active: dict[str, RtdeWatchdog] = {}  # input name -> its watchdog
+        self.trips: collections.deque[tuple[float, str, WatchdogAction]] = collections.deque(maxlen=max_trips)
+
+    def set(self, variable: str, min_frequency: float, action: str = WatchdogAction.PAUSE) -> RtdeWatchdog | None:
+        """Replace the watchdog on `variable`; min_frequency 0 removes it (returns None)."""
+        if min_frequency == 0:
+            self.active.pop(variable, None)
+            return None
+        wd = RtdeWatchdog(variable, min_frequency, action)
+        self.active[variable] = wd
+        return wd
+
+    def clear(self) -> None:
+        """All watchdogs removed (the program stopped)."""
+        self.active.clear()
+
+    def reset(self) -> None:
+        """Every window restarted (a paused program resumed)."""
+        for wd in self.active.values():
+            wd.reset()
+
+    def period(self, updated: frozenset[str], dt: float, now: float) -> RtdeWatchdog | None:
+        for wd in list(self.active.values()):
+            if not wd.period(wd.variable in updated, dt):
+                continue
+            self.trips.append((float(now), wd.variable, wd.action))
+            if wd.action is not WatchdogAction.IGNORE:
+                return wd
+        return None
+
+
+__all__ = ["RegisterProtocol", "RtdeWatchdog", "RtdeWatchdogs", "WATCHDOG_ACTIONS", "WatchdogAction"]

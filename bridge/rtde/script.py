@@ -155,7 +155,7 @@ class RockwalkScriptLogic:
 
     `motion` is the controller's joint setpoint generator as the emulator models it: an object with `q` (the
     current setpoint, what get_target_joint_positions() returns), `servoj(q)` and `stop(decel)`
-    (bridge.rtde.emulator.MotionGenerator). Pure Python: no sockets, no threads.
+    (bridge.rtde.motion.MotionGenerator). Pure Python: no sockets, no threads.
 
     The program's rtde_set_watchdog call is not part of this loop: it arms the controller's own watchdog, which
     the emulator runs (RockwalkScriptProtocol.on_start -> UrEmulator.set_watchdog); it counts *packages*, not

@@ -293,7 +293,7 @@ def test_servo_stream_gives_the_emulators_setpoints_exactly(period, version):
         emu.write_inputs(package(rs.MODE_IDLE, Q0))
         emu.load_script(rs.render_script(rs.ServoScriptConfig.for_period(T)))
         emu.tick()  # = the twin's first sync()
-        emu_target, emu_actual = [tuple(emu._out["target_q"])], [emu.actual_q]
+        emu_target, emu_actual = [tuple(emu.read_output("target_q"))], [emu.actual_q]
         mode, la, g = rs.MODE_IDLE, 0.1, 300.0
         for item, q in zip(script, sent):
             if q is not None:
@@ -305,7 +305,7 @@ def test_servo_stream_gives_the_emulators_setpoints_exactly(period, version):
                 mode = rs.MODE_STOP if item[0] == "stop" or mode == rs.MODE_STOP else mode
                 emu.write_inputs(package(mode, Q0))
             emu.tick()
-            emu_target.append(tuple(emu._out["target_q"]))
+            emu_target.append(tuple(emu.read_output("target_q")))
             emu_actual.append(emu.actual_q)
         assert emu.script_protocol is not None and emu.script_protocol.logic.fault == rs.FAULT_NONE
         assert r.servo.params == emu.motion.servo_params == (0.15, 500.0)

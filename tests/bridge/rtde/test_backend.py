@@ -56,7 +56,7 @@ def _emulator_main(conn, host, version):
             with emu._lock:
                 proto = emu.script_protocol
                 conn.send({
-                    "qd": tuple(emu._out["actual_qd"]),
+                    "qd": tuple(emu.read_output("actual_qd")),
                     "runtime_state": emu.runtime_state,
                     "safety_mode": emu.safety_mode,
                     "program": proto.name if proto is not None else None,

@@ -9,7 +9,9 @@ import pytest
 
 from bridge.rtde import codec, dashboard
 from bridge.rtde.client import RtdeClient
-from bridge.rtde.emulator import MotionGenerator, Kinematics, UrEmulator, UrRtdeControlProtocol, parse_controller_version
+from bridge.rtde.emulator import UrEmulator, parse_controller_version
+from bridge.rtde.motion import MotionGenerator, MotionMode
+from bridge.rtde.ur_rtde_protocol import UrRtdeControlProtocol
 from rtde_fixtures import UR10_HOME, KinematicArm, loopback_host, pybullet_arm
 from twin.robot.interfaces import RuntimeState, SafetyMode
 from twin.model import ur10
@@ -162,7 +164,7 @@ def test_constructor_validation():
 
 # ---- the motion generator against analytic profiles -------------------------------------------------------------
 def test_movej_is_a_synchronised_trapezoid():
-    m = MotionGenerator(UR10_HOME, 0.002, Kinematics())
+    m = MotionGenerator(UR10_HOME, 0.002)
     q1 = np.array(UR10_HOME) + [0.5, -0.25, 0.0, 0.0, 0.0, 0.1]
     m.movej(q1, 1.0, 2.0)
     n = 0
@@ -175,7 +177,7 @@ def test_movej_is_a_synchronised_trapezoid():
 
 
 def test_speedj_ramps_at_the_given_acceleration_then_stops():
-    m = MotionGenerator(UR10_HOME, 0.002, Kinematics())
+    m = MotionGenerator(UR10_HOME, 0.002)
     m.speedj([0.2, 0, 0, 0, 0, 0], 1.0)
     for _ in range(100):  # 0.2 s: at 1 rad/s^2 the speed reaches 0.2 rad/s exactly at 0.2 s
         m.step()
@@ -184,7 +186,7 @@ def test_speedj_ramps_at_the_given_acceleration_then_stops():
     assert m.q[0] == pytest.approx(sum(k * 0.002 * 0.002 for k in range(1, 101)))
     m.stop(2.0)
     steps = 0
-    while m.mode != "hold":
+    while m.mode is not MotionMode.HOLD:
         m.step()
         steps += 1
     assert steps == 50 and m.qd[0] == 0.0
@@ -351,7 +353,7 @@ def test_servoj_and_stop_are_the_shared_servo_model():
     """MotionGenerator's servoj mode is ServoJ.update, its stop mode ServoJ.brake, with the emulator's period,
     the UR10 joint maxima and 40 rad/s^2: the same setpoints, bit for bit, and the lookahead/gain of each call."""
     T = 0.008
-    m = MotionGenerator(UR10_HOME, T, Kinematics())
+    m = MotionGenerator(UR10_HOME, T)
     ref = ServoJ(ServoConfig(period=T), UR10_HOME)
     tgt = np.array(UR10_HOME)
     for k in range(300):
@@ -371,7 +373,7 @@ def test_servoj_and_stop_are_the_shared_servo_model():
     assert v_stop > 0.3  # moving when stopped
     m.stop(4.0)
     n = 0
-    while m.mode != "hold":
+    while m.mode is not MotionMode.HOLD:
         m.step()
         ref.brake(4.0)
         np.testing.assert_array_equal(m.q, ref.q)
@@ -381,7 +383,7 @@ def test_servoj_and_stop_are_the_shared_servo_model():
 
 
 def test_servoj_parameters_validated():
-    m = MotionGenerator(UR10_HOME, 0.002, Kinematics())
+    m = MotionGenerator(UR10_HOME, 0.002)
     with pytest.raises(ValueError, match="lookahead_time"):
         m.servoj(UR10_HOME, 0.5, 300.0)
     with pytest.raises(ValueError, match="gain"):
@@ -389,4 +391,4 @@ def test_servoj_parameters_validated():
     with pytest.raises(ValueError, match="lookahead_time"):
         m.servoj(UR10_HOME, float("nan"), 300.0)
     with pytest.raises(ValueError, match="servo_accel_max"):
-        MotionGenerator(UR10_HOME, 0.002, Kinematics(), servo_accel_max=0.0)
+        MotionGenerator(UR10_HOME, 0.002, servo_accel_max=0.0)
