@@ -103,11 +103,10 @@ class ControllerState:
         self.robot_mode = RobotMode.POWER_OFF
 
     def release_emergency_stop(self) -> None:
-        """The e-stop button released: safety back to normal (unless a protective stop is latched); the arm stays
-        powered off until power_on."""
+        """The e-stop button released: safety back to NORMAL, or to PROTECTIVE_STOP while that is latched (it is
+        still cleared only by unlock_protective_stop); the arm stays powered off until power_on."""
         self.emergency_stop = False
-        if not self.protective_stop:
-            self.safety_mode = SafetyMode.NORMAL
+        self.safety_mode = SafetyMode.PROTECTIVE_STOP if self.protective_stop else SafetyMode.NORMAL
 
     # ---- the program ---------------------------------------------------------------------------------------
     def load_program(self, program: str) -> bool:
