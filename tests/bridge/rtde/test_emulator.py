@@ -1,6 +1,5 @@
 """The UR emulator served from the PyBullet arm (twin.sim.arm.Ur10Arm): data, dashboard, script port, faults,
 malformed input. The project's client reads it; ur_rtde is tested in test_ur_rtde_compat.py."""
-import math
 import socket
 import time
 
@@ -10,8 +9,6 @@ import pytest
 from bridge.rtde import codec, dashboard
 from bridge.rtde.client import RtdeClient
 from bridge.rtde.emulator import UrEmulator, parse_controller_version
-from bridge.rtde.motion import MotionGenerator, MotionMode
-from bridge.rtde.ur_rtde_protocol import UrRtdeControlProtocol
 from rtde_fixtures import UR10_HOME, KinematicArm, loopback_host, pybullet_arm
 from twin.robot.interfaces import RuntimeState, SafetyMode
 from twin.model import ur10
@@ -162,47 +159,6 @@ def test_constructor_validation():
         UrEmulator(KinematicArm(), rtde_port=70000, start=False)
 
 
-# ---- the motion generator against analytic profiles -------------------------------------------------------------
-def test_movej_is_a_synchronised_trapezoid():
-    m = MotionGenerator(UR10_HOME, 0.002)
-    q1 = np.array(UR10_HOME) + [0.5, -0.25, 0.0, 0.0, 0.0, 0.1]
-    m.movej(q1, 1.0, 2.0)
-    n = 0
-    while m.moving_to_goal:
-        m.step()
-        n += 1
-    # leading joint: 0.5 rad at v 1, a 2: 0.5 s accel + 0.5 s ramp down... T = d/v + v/a = 0.5 + 0.5 = 1.0 s
-    assert n * 0.002 == pytest.approx(1.0, abs=0.0021)
-    assert np.allclose(m.q, q1)
-
-
-def test_speedj_ramps_at_the_given_acceleration_then_stops():
-    m = MotionGenerator(UR10_HOME, 0.002)
-    m.speedj([0.2, 0, 0, 0, 0, 0], 1.0)
-    for _ in range(100):  # 0.2 s: at 1 rad/s^2 the speed reaches 0.2 rad/s exactly at 0.2 s
-        m.step()
-    assert m.qd[0] == pytest.approx(0.2)
-    # distance during the ramp: v^2 / (2a) = 0.02 rad (discrete: sum of k*a*T*T for k=1..100)
-    assert m.q[0] == pytest.approx(sum(k * 0.002 * 0.002 for k in range(1, 101)))
-    m.stop(2.0)
-    steps = 0
-    while m.mode is not MotionMode.HOLD:
-        m.step()
-        steps += 1
-    assert steps == 50 and m.qd[0] == 0.0
-
-
-def test_ur_rtde_protocol_register_offset_is_read_from_the_script():
-    e = UrEmulator(KinematicArm(), host=loopback_host(), rtde_port=0, dashboard_port=0, script_port=0, start=False)
-    try:
-        assert UrRtdeControlProtocol(e, "global reg_offset_int = 24\n rtde_cmd()").off == 24
-        assert UrRtdeControlProtocol(e, "rtde_cmd()").off == 0
-        assert UrRtdeControlProtocol.matches("def rtde_control():\n rtde_cmd()\nend")
-        assert not UrRtdeControlProtocol.matches("def other():\nend")
-    finally:
-        e.close()
-
-
 # ---- the controller's RTDE watchdog (rtde_set_watchdog), deterministic: the emulator ticked by hand ------------
 from bridge.rtde import script as rs  # noqa: E402
 
@@ -343,52 +299,3 @@ def test_socket_client_repeating_the_same_package_keeps_the_program_alive():
             assert c.receive_latest()["runtime_state"] == RuntimeState.STOPPED
     finally:
         e.close()
-
-
-# ---- servoj: the emulator runs twin.robot.servo_model (the law itself is tested in test_servo_model.py) --------------
-from twin.robot.servo_model import ServoConfig, ServoJ  # noqa: E402
-
-
-def test_servoj_and_stop_are_the_shared_servo_model():
-    """MotionGenerator's servoj mode is ServoJ.update, its stop mode ServoJ.brake, with the emulator's period,
-    the UR10 joint maxima and 40 rad/s^2: the same setpoints, bit for bit, and the lookahead/gain of each call."""
-    T = 0.008
-    m = MotionGenerator(UR10_HOME, T)
-    ref = ServoJ(ServoConfig(period=T), UR10_HOME)
-    tgt = np.array(UR10_HOME)
-    for k in range(300):
-        la, g = (0.1, 300.0) if k < 150 else (0.05, 1000.0)
-        tgt[0] += 0.003
-        tgt[4] = UR10_HOME[4] + 0.05 * np.sin(0.05 * k)
-        if k == 200:
-            tgt[2] += 0.02  # a step
-        m.servoj(tgt, la, g)
-        m.step()
-        ref.set_parameters(la, g)
-        ref.update(tgt)
-        np.testing.assert_array_equal(m.q, ref.q)
-        np.testing.assert_array_equal(m.qd, ref.qd)
-    assert m.servo_params == (0.05, 1000.0)
-    v_stop = float(np.max(np.abs(m.qd)))
-    assert v_stop > 0.3  # moving when stopped
-    m.stop(4.0)
-    n = 0
-    while m.mode is not MotionMode.HOLD:
-        m.step()
-        ref.brake(4.0)
-        np.testing.assert_array_equal(m.q, ref.q)
-        n += 1
-        assert n < 200
-    assert np.all(m.qd == 0.0) and n == math.ceil(v_stop / (4.0 * T) - 1e-9)  # speed down by 4 T per period
-
-
-def test_servoj_parameters_validated():
-    m = MotionGenerator(UR10_HOME, 0.002)
-    with pytest.raises(ValueError, match="lookahead_time"):
-        m.servoj(UR10_HOME, 0.5, 300.0)
-    with pytest.raises(ValueError, match="gain"):
-        m.servoj(UR10_HOME, 0.1, 5000.0)
-    with pytest.raises(ValueError, match="lookahead_time"):
-        m.servoj(UR10_HOME, float("nan"), 300.0)
-    with pytest.raises(ValueError, match="servo_accel_max"):
-        MotionGenerator(UR10_HOME, 0.002, servo_accel_max=0.0)

@@ -6,7 +6,7 @@ from pathlib import Path
 import pytest
 
 from bridge.rtde import protocols
-from bridge.rtde.protocols import RegisterProtocol, RtdeWatchdog
+from bridge.rtde.protocols import RegisterProtocol, RtdeWatchdog, RtdeWatchdogs, WatchdogAction
 
 REPO = Path(__file__).resolve().parents[3]
 
@@ -63,3 +63,37 @@ def test_watchdog_arguments():
         RtdeWatchdog("input_int_register_0", 10, "halt")
     with pytest.raises(ValueError, match="variable_name"):
         RtdeWatchdog("", 10, "stop")
+
+
+# ---- RtdeWatchdogs: the controller's set of them, and the action enum --------------------------------------
+def test_watchdog_action_is_an_enum_that_reads_as_urscript_text():
+    assert RtdeWatchdog("input_int_register_0", 10, "Pause").action is WatchdogAction.PAUSE
+    assert WatchdogAction.STOP == "stop" and WatchdogAction("ignore") is WatchdogAction.IGNORE
+    assert protocols.WATCHDOG_ACTIONS == ("ignore", "pause", "stop")
+
+
+def test_watchdog_set_replaces_removes_and_reports_the_first_action():
+    wds = RtdeWatchdogs()
+    assert wds.set("input_int_register_1", 0) is None and not wds.active  # 0 Hz: nothing to remove, no error
+    wds.set("input_int_register_1", 100.0, "ignore")  # window 10 ms
+    wds.set("input_int_register_2", 50.0, "stop")  # 20 ms
+    first = wds.set("input_int_register_3", 50.0, "pause")
+    replaced = wds.set("input_int_register_3", 40.0, "pause")  # the same variable: replaced
+    assert wds.active["input_int_register_3"] is replaced is not first and len(wds.active) == 3
+    dt = 0.008
+    hits = [wds.period(frozenset({"input_int_register_2"}), dt, now=k * dt) for k in range(1, 4)]
+    # register 1 (ignore) trips in period 2 (16 ms > 10 ms): recorded, no action; 2 is kept alive; 3 (25 ms)
+    # trips in period 4
+    assert hits == [None, None, None]
+    assert list(wds.trips) == [(2 * dt, "input_int_register_1", "ignore")]
+    assert wds.period(frozenset({"input_int_register_2"}), dt, now=4 * dt) is replaced
+    assert wds.trips[-1] == (4 * dt, "input_int_register_3", WatchdogAction.PAUSE)
+    # the pause leaves every watchdog in place; resuming restarts the windows
+    wds.reset()
+    assert all(wd.missed == 0 for wd in wds.active.values())
+    # a silent period for all: register 2's "stop" (20 ms) trips in its third silent period
+    out = [wds.period(frozenset(), dt, now=(4 + k) * dt) for k in range(1, 4)]
+    assert out[:2] == [None, None] and out[2] is wds.active["input_int_register_2"]
+    assert wds.set("input_int_register_2", 0) is None and "input_int_register_2" not in wds.active
+    wds.clear()  # the program stopped
+    assert not wds.active and len(wds.trips) >= 3  # the record stays
