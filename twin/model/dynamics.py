@@ -42,7 +42,7 @@ import numpy as np
 from scipy import integrate
 
 from twin.model.geometry import ObjectPreset
-from twin.model.kinematics import ConeKinematics, angular_velocity_world, body_rotation
+from twin.model.kinematics import ConeKinematics, angular_velocity_world, body_rotation, closed_form_tilt
 
 G = 9.81
 _CS = 1e-30  # complex-step size
@@ -226,7 +226,7 @@ class RockingModel:
         R, d, H = self.kin.R, self.kin.d, self.kin.H
         cphi, sphi = cmath.cos(phi), cmath.sin(phi)
         c = R - d * cphi
-        th = cmath.atan(c / H) + cmath.acos(h / cmath.sqrt(H * H + c * c))
+        th = closed_form_tilt(self.kin, phi, h, cmath)
         st, ct = cmath.sin(th), cmath.cos(th)
         u = H * st - c * ct
         r0, r1, r2_ = self._ab0 - R * cphi, self._ab1 + R * sphi, self._ab2
@@ -366,7 +366,7 @@ class RockingModel:
         h = A[2]
         cphi, sphi = cmath.cos(phi), cmath.sin(phi)
         c = R - d * cphi
-        th = cmath.atan(c / H) + cmath.acos(h / cmath.sqrt(H * H + c * c))
+        th = closed_form_tilt(self.kin, phi, h, cmath)
         st, ct = cmath.sin(th), cmath.cos(th)
         uu = H * st - c * ct
         vv = d * sphi

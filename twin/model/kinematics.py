@@ -9,7 +9,7 @@ Convention (docs/sources.md s3; body frame of twin.model.geometry):
 The rim point in contact has body coordinates p(phi) = (R cos phi, -R sin phi, 0); the apex A has body
 coordinates (d, 0, H) (d = R, H = AB for the paper's rod normal to the base). With A held at height h:
 
-    h = H cos(theta) + (R - d cos phi) sin(theta)                          (tilt closed form)
+    h = H cos(theta) + (R - d cos phi) sin(theta)                (tilt closed form: `closed_form_tilt`)
     A - G = Rz(psi + pi/2) (u, v, h),  u = H sin(theta) - (R - d cos phi) cos(theta),  v = d sin(phi)
     rho(phi)^2 = u^2 + v^2 = |A - G|^2 - h^2,  |A - G|^2 = (R - d)^2 + H^2 + 2 R d (1 - cos phi)
 
@@ -38,6 +38,24 @@ from twin.model.geometry import ConeGeometry
 
 #: default absolute tolerance of the heading quadrature, rad
 QUAD_TOL = 1e-12
+
+
+def closed_form_tilt(kin: "ConeKinematics", phi, h, lib=math):
+    """The tilt theta with the apex held at height h and the contact at rim angle phi: the one closed form.
+
+    h = H cos(theta) + c sin(theta) with c = R - d cos(phi) (module docstring) is h = r cos(theta - beta) with
+    r = sqrt(H^2 + c^2) and beta = atan(c / H) (H > 0, so this is atan2(c, H)); the branch the object stands on
+    (its base normal tilted beyond beta, u > 0) is
+
+        theta = atan(c / H) + acos(h / sqrt(H^2 + c^2)).
+
+    `lib` is the module whose cos, atan, acos and sqrt are used, the same operations for every caller:
+    `math` for floats (ConeKinematics.tilt), `cmath` for complex arguments (twin.model.dynamics: each operation
+    is complex-analytic, so complex-step derivatives through it are exact), `numpy` for arrays (numpy >= 2 has
+    atan / acos; twin.sim.model_imu). h > r has no tilt: math.acos raises ValueError, numpy gives NaN.
+    """
+    c = kin.R - kin.d * lib.cos(phi)
+    return lib.atan(c / kin.H) + lib.acos(h / lib.sqrt(kin.H * kin.H + c * c))
 
 
 def rot_z(a: float) -> np.ndarray:
@@ -135,12 +153,11 @@ class ConeKinematics:
         return (self.R - self.d) ** 2 + self.H**2 + 2 * self.R * self.d * (1 - math.cos(phi))
 
     def tilt(self, phi: float, h: float) -> float:
-        """theta with the apex at height h and the contact at rim angle phi (closed form)."""
-        c = self.R - self.d * math.cos(phi)
-        r = math.hypot(self.H, c)
-        if h > r:
-            raise ValueError(f"apex height {h} m unreachable at rocking angle {phi} rad")
-        return math.atan2(c, self.H) + math.acos(h / r)
+        """theta with the apex at height h and the contact at rim angle phi (closed form: `closed_form_tilt`)."""
+        try:
+            return closed_form_tilt(self, phi, h)
+        except ValueError:  # acos(h / r) with h > r
+            raise ValueError(f"apex height {h} m unreachable at rocking angle {phi} rad") from None
 
     def uv(self, phi: float, theta: float) -> tuple[float, float]:
         """Horizontal components of A - G in the frame turned by psi + pi/2."""

@@ -15,6 +15,7 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 from twin.model.dynamics import FixedApex, RockingModel
+from twin.model.kinematics import closed_form_tilt
 from twin.robot.interfaces import ImuSample
 from twin.sim.imu import SimImu, SimImuConfig
 
@@ -43,7 +44,7 @@ def fixed_apex_motion(model: RockingModel, t: np.ndarray, psi: np.ndarray, phi: 
     kin, h = model.kin, model.hee
     R, d, H = kin.R, kin.d, kin.H
     c = R - d * np.cos(phi)
-    th = np.arctan2(c, H) + np.arccos(h / np.hypot(H, c))
+    th = closed_form_tilt(kin, phi, h, np)
     sth, cth = np.sin(th), np.cos(th)
     u = H * sth - c * cth
     dth = d * np.sin(phi) * sth / u * dphi
