@@ -14,8 +14,10 @@ per-period step is shortened *along the same joint-space direction* until the fa
 command lags but stays on the commanded path); each such period is counted in `SafetyFilter.scaled`, and the
 shortened target is checked against every other limit like any other. The default is "reject".
 
-Speed caps: a fraction (default 0.25) of the UR10 maxima (2.094 rad/s base/shoulder, 3.14 rad/s others).
-The per-period jump limit is cap x period (+ a relative tolerance of 1e-9 for rounding).
+Limits by default are the UR10's, read from their one source, twin.model.ur10.UR10 (docs/sources.md s5): joint
+positions q_min..q_max (+-2 pi, the elbow +-pi as the arm's URDF) and speed caps a fraction (default 0.25) of the
+joint speed maxima qd_max (120 deg/s base and shoulder, 180 deg/s the others). The per-period jump limit is
+cap x period (+ a relative tolerance of 1e-9 for rounding).
 
 `HostWatchdog`: the host side of "stop when commands stop": armed by the first command, expired when no command
 came for `watchdog_timeout` (50 ms) of the backend's clock; the backends stop the arm then.
@@ -33,6 +35,8 @@ from typing import Callable, Sequence
 import numpy as np
 
 from twin.config import load_toml
+from twin.model import ur10
+from twin.model.ur10 import UR10
 from twin.robot.interfaces import (
     NotRunning,
     ProtectiveStop,
@@ -43,9 +47,6 @@ from twin.robot.interfaces import (
     SafetyViolation,
 )
 
-#: UR10 (CB3) joint speed maxima, rad/s, base..wrist3 (docs/sources.md s5).
-UR10_JOINT_SPEED_MAX = (2.094, 2.094, 3.14, 3.14, 3.14, 3.14)
-TWO_PI = 2.0 * math.pi
 JUMP_POLICIES = ("reject", "scale")
 
 
@@ -53,10 +54,10 @@ JUMP_POLICIES = ("reject", "scale")
 class SafetyConfig:
     """Limits of the safety filter. Lengths in metres (robot base frame), angles in radians, times in seconds."""
 
-    joint_min: tuple[float, ...] = (-TWO_PI,) * 6
-    joint_max: tuple[float, ...] = (TWO_PI,) * 6
+    joint_min: tuple[float, ...] = UR10.q_min  # the arm's position limits
+    joint_max: tuple[float, ...] = UR10.q_max
     joint_margin: float = 0.05  # targets must stay this far inside [joint_min, joint_max]
-    joint_speed_max: tuple[float, ...] = UR10_JOINT_SPEED_MAX  # hardware maxima
+    joint_speed_max: tuple[float, ...] = UR10.qd_max  # hardware maxima
     speed_fraction: float = 0.25  # the caps are this fraction of joint_speed_max
     tcp_speed_max: float = 0.5  # m/s, between consecutive commands
     floor_z: float = 0.0  # the floor plane's height in the base frame (negative on a pedestal)
@@ -110,12 +111,6 @@ class SafetyConfig:
     def from_toml(path: str | Path, table: str | None = "safety") -> "SafetyConfig":
         """Load from a TOML file's [safety] table (or the whole file with table=None)."""
         return load_toml(SafetyConfig, path, table=table)
-
-
-def _default_fk():
-    from twin.model import ur10  # late import: the kinematics module is another engineer's
-
-    return ur10.fk
 
 
 class HostWatchdog:
@@ -190,7 +185,7 @@ class SafetyFilter:
     @property
     def fk(self) -> Callable:
         if self._fk is None:
-            self._fk = _default_fk()
+            self._fk = ur10.fk
         return self._fk
 
     @property
@@ -317,7 +312,6 @@ def check_address_armed(host: str, armed: bool) -> None:
 
 
 __all__ = [
-    "UR10_JOINT_SPEED_MAX",
     "SafetyConfig",
     "SafetyFilter",
     "HostWatchdog",

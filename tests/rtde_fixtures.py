@@ -13,6 +13,8 @@ from typing import Sequence
 import numpy as np
 import pytest
 
+from twin.model.ur10 import UR10
+
 UR10_HOME = (0.0, -1.5708, 1.5708, -1.5708, -1.5708, 0.0)
 
 # a distinct loopback address per emulator: ur_rtde needs the standard ports, so tests must not share an address.
@@ -52,7 +54,7 @@ class KinematicArm:
         self._q = np.array(q0, dtype=float)
         self._qd = np.zeros(6)
         self._target = self._q.copy()
-        self._qd_max = np.full(6, 3.14)
+        self._qd_max = np.array(UR10.qd_max)
         self._t = 0.0
         self.steps = 0
 

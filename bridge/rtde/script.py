@@ -33,6 +33,7 @@ from typing import Any, Mapping
 
 from bridge.rtde.protocols import RegisterProtocol
 from bridge.safety import check_address_armed
+from twin.model.ur10 import UR10
 from twin.robot.interfaces import CB3_PERIOD, LinkLost, RobotError
 
 SCRIPT_PATH = Path(__file__).resolve().parent / "rockwalk_servo.script"
@@ -88,7 +89,7 @@ class ServoScriptConfig:
     # (40 ms) in servo mode; this watchdog only ends the program of a host that is gone.
     watchdog_hz: float = 10.0
     stale_limit: int = 5  # servo-mode periods without a new counter before FAULT_STALE (< the watchdog's)
-    max_step: float = 3.14 * CB3_PERIOD  # rad per command, script-side backstop (hardware speed x period)
+    max_step: float = max(UR10.qd_max) * CB3_PERIOD  # rad per command, script-side backstop (fastest joint x period)
     stop_decel: float = 4.0  # rad/s^2 for stopj
 
     def __post_init__(self):
@@ -102,7 +103,7 @@ class ServoScriptConfig:
     @staticmethod
     def for_period(period: float, **kw) -> "ServoScriptConfig":
         """Defaults scaled to a control period (0.008 CB3, 0.002 e-Series)."""
-        kw.setdefault("max_step", 3.14 * period)
+        kw.setdefault("max_step", max(UR10.qd_max) * period)
         # the stale fault (arm stopped, program alive) must come before the controller watchdog (program ends)
         kw.setdefault("stale_limit", max(1, int(0.04 / period + 1e-9)))
         return ServoScriptConfig(period=period, **kw)

@@ -77,8 +77,8 @@ def test_move_j_reaches_target_in_profile_time(arm):
     states = _recording(r)
     st = r.move_j(GOAL, speed=3.0, accel=2.0)
     assert np.max(np.abs(np.array(st.q) - GOAL)) <= r.settle_position_tol
-    # duration against the closed-form trapezoid: joint 0 leads (0.8 rad at 0.98 x 0.5235 rad/s, 2 rad/s^2)
-    v = 0.98 * 0.25 * 2.094
+    # duration against the closed-form trapezoid: joint 0 leads (0.8 rad at 0.98 x 0.5236 rad/s, 2 rad/s^2)
+    v = 0.98 * 0.25 * ur10.UR10.qd_max[0]
     t_profile = 0.8 / v + v / 2.0
     assert JointTrajectory(Q0, GOAL, np.minimum(0.98 * cfg.speed_caps, 3.0), 2.0).duration == pytest.approx(t_profile)
     t_move = len(states) * r.period

@@ -2,8 +2,6 @@
 ever breaks a limit, whatever the input sequence (both jump policies)."""
 from __future__ import annotations
 
-import math
-
 import numpy as np
 import pytest
 from hypothesis import HealthCheck, given, settings
@@ -17,22 +15,16 @@ from bridge.safety import (
     check_address_armed,
     is_loopback,
 )
+from twin.model import ur10
+from twin.model.ur10 import UR10
 from twin.robot.interfaces import NotRunning, ProtectiveStop, RobotState, RuntimeState, SafetyMode, SafetyViolation, RobotMode
 
-# UR10 DH (docs/sources.md s5), written out here so the filter is tested against an independent FK
-_D = (0.1273, 0.0, 0.0, 0.163941, 0.1157, 0.0922)
-_A = (0.0, -0.612, -0.5723, 0.0, 0.0, 0.0)
-_ALPHA = (math.pi / 2, 0.0, 0.0, math.pi / 2, -math.pi / 2, 0.0)
-
-
-def dh_fk(q):
-    t = np.eye(4)
-    for th, d, a, al in zip(q, _D, _A, _ALPHA):
-        ct, st_, ca, sa = math.cos(th), math.sin(th), math.cos(al), math.sin(al)
-        t = t @ np.array([[ct, -st_ * ca, st_ * sa, a * ct], [st_, ct * ca, -ct * sa, a * st_], [0, sa, ca, d], [0, 0, 0, 1]])
-    return t
-
-
+# The filter's kinematics are twin.model.ur10's (its default). A DH table was written out here once "so the filter
+# is tested against an independent FK", but no test compared the two: the filter and the expectations both used
+# the copy, so it checked nothing about the FK. FK itself is checked independently where it matters: against
+# PyBullet's URDF chain (tests/sim/test_arm.py, tests/urdf/test_urdf_ur10.py) and the documented DH
+# (tests/model/test_ur10.py).
+QD_MAX = np.array(UR10.qd_max)  # the UR10's joint speed maxima, from their one source
 Q0 = (0.0, -1.2, 1.5, -1.9, -1.5708, 0.0)
 PERIOD = 0.008
 
@@ -42,11 +34,11 @@ def state(q=Q0, **kw):
 
 
 def make(**cfg):
-    return SafetyFilter(SafetyConfig(**cfg), PERIOD, fk=dh_fk)
+    return SafetyFilter(SafetyConfig(**cfg), PERIOD)  # the default fk: twin.model.ur10.fk
 
 
 def test_q0_is_inside_the_workspace():
-    p = dh_fk(Q0)[:3, 3]
+    p = ur10.fk(Q0)[:3, 3]
     assert 0.1 < p[2] < 2.0 and np.linalg.norm(p) < 1.3
 
 
@@ -83,7 +75,7 @@ def test_joint_limit_with_margin():
 
 def test_jump_rejected_with_cap_named():
     f = make()
-    cap = 0.25 * 2.094 * PERIOD
+    cap = 0.25 * QD_MAX[1] * PERIOD
     q = np.array(Q0)
     q[1] += cap * 0.999
     f.filter(q, state())
@@ -101,14 +93,14 @@ def test_jump_scaled_keeps_direction_and_counts():
     d = np.array([0.1, 0.05, 0, 0, 0, 0])
     out = np.array(f.filter(q + d, state()))
     step = out - q
-    cap = 0.25 * 2.094 * PERIOD
+    cap = 0.25 * QD_MAX[0] * PERIOD
     assert abs(step[0]) == pytest.approx(cap, rel=1e-9)
     np.testing.assert_allclose(step / np.linalg.norm(step), d / np.linalg.norm(d), atol=1e-12)
     assert f.scaled == 1
 
 
 def test_workspace_floor_and_radius():
-    p = dh_fk(Q0)[:3, 3]
+    p = ur10.fk(Q0)[:3, 3]
     f2 = make(floor_z=p[2] - 0.01, floor_clearance=0.05)
     with pytest.raises(SafetyViolation, match="below the floor"):
         f2.check_target(Q0)
@@ -162,7 +154,7 @@ def test_config_validation_and_toml(tmp_path):
     p.write_text("[safety]\nspeed_fraction = 0.1\nfloor_z = -0.5\njump_policy = 'scale'\n")
     c = SafetyConfig.from_toml(p)
     assert c.speed_fraction == 0.1 and c.floor_z == -0.5 and c.jump_policy == "scale"
-    np.testing.assert_allclose(c.speed_caps, 0.1 * np.array([2.094, 2.094, 3.14, 3.14, 3.14, 3.14]))
+    np.testing.assert_allclose(c.speed_caps, 0.1 * QD_MAX)
     p.write_text("[safety]\nspeed_fractoin = 0.1\n")
     with pytest.raises(ValueError, match="unknown key"):
         SafetyConfig.from_toml(p)
@@ -197,7 +189,7 @@ _modes = st.sampled_from(["ok"] * 8 + ["pstop", "idle", "paused"])
 
 def _check_sequence(cmds, modes, policy):
     cfg = SafetyConfig(jump_policy=policy, tcp_speed_max=0.5, floor_z=-0.2, floor_clearance=0.05)
-    f = SafetyFilter(cfg, PERIOD, fk=dh_fk)
+    f = SafetyFilter(cfg, PERIOD, fk=ur10.fk)
     caps = cfg.speed_caps * PERIOD
     prev = np.array(Q0)
     accepted = 0
@@ -220,7 +212,7 @@ def _check_sequence(cmds, modes, policy):
         assert np.all(np.isfinite(out))
         assert np.all(out >= cfg.q_low) and np.all(out <= cfg.q_high)
         assert np.all(np.abs(out - prev) <= caps * (1 + 1e-9))
-        p_prev, p = dh_fk(prev)[:3, 3], dh_fk(out)[:3, 3]
+        p_prev, p = ur10.fk(prev)[:3, 3], ur10.fk(out)[:3, 3]
         assert p[2] >= cfg.floor_z + cfg.floor_clearance and p[2] <= cfg.z_max
         assert np.linalg.norm(p) <= cfg.workspace_radius
         assert np.linalg.norm(p - p_prev) / PERIOD <= cfg.tcp_speed_max * (1 + 1e-9)

@@ -52,6 +52,15 @@ def test_implements_the_protocol(pedestal_arm):
     assert pedestal_arm.time_step == 1e-3
 
 
+def test_limits_read_from_the_urdf_are_the_one_source(pedestal_arm):
+    """The arm servos with the limits PyBullet reads from urdf/ur10.urdf; they are twin.model.ur10.UR10's."""
+    arm = pedestal_arm
+    np.testing.assert_allclose(arm.q_min, ur10.UR10.q_min, rtol=0, atol=1e-15)
+    np.testing.assert_allclose(arm.q_max, ur10.UR10.q_max, rtol=0, atol=1e-15)
+    np.testing.assert_allclose(arm.qd_max, ur10.UR10.qd_max, rtol=0, atol=1e-15)
+    np.testing.assert_array_equal(arm.effort_max, ur10.UR10.effort_max)
+
+
 def test_pybullet_tool0_equals_analytic_fk_1000_configurations(pedestal_arm):
     arm = pedestal_arm
     rng = np.random.default_rng(7)

@@ -89,10 +89,9 @@ def test_names_and_tree(model):
 
 
 def test_joint_origins_are_the_dh_parameters_exactly(model):
-    # joint i origin = Tx(a_{i-1}) Rx(alpha_{i-1}) Tz(d_i)  (ROS ur_macro grouping of the DH chain)
-    a = (0.0, UR10.a2, UR10.a3, 0.0, 0.0, 0.0)
-    d = (UR10.d1, 0.0, 0.0, UR10.d4, UR10.d5, UR10.d6)
-    al = (math.pi / 2, 0.0, 0.0, math.pi / 2, -math.pi / 2, 0.0)
+    # joint i origin = Tx(a_{i-1}) Rx(alpha_{i-1}) Tz(d_i)  (ROS ur_macro grouping of the DH chain); the URDF keeps
+    # its own numbers (it is data), this test holds them equal to the one source, twin.model.ur10.UR10
+    a, d, al = UR10.a, UR10.d, UR10.alpha
     for i, name in enumerate(JOINT_NAMES):
         expect = _tr(0, 0, d[0]) if i == 0 else _tr(a[i - 1], 0, 0) @ _rx(al[i - 1]) @ _tr(0, 0, d[i])
         np.testing.assert_allclose(model.joint_map[name].origin, expect, atol=1e-15)
@@ -109,7 +108,9 @@ def test_limits_match_the_parameters(model):
         assert (lim.lower, lim.upper) == pytest.approx((UR10.q_min[i], UR10.q_max[i]), abs=1e-15)
         assert lim.velocity == pytest.approx(UR10.qd_max[i], abs=1e-15)
         assert lim.effort == UR10.effort_max[i]
-    # docs/sources.md s5 in its own words
+    # docs/sources.md s5 in its own words: a deliberate independent copy of the documented figures (the efforts as
+    # written there, the speeds rounded there to 2.094 / 3.14, hence atol 2e-3), a cross-check of the URDF and of
+    # the one source against the document (tests/model/test_ur10.py checks UR10 against it the same way)
     assert [model.joint_map[n].limit.effort for n in JOINT_NAMES] == [330, 330, 150, 56, 56, 56]
     np.testing.assert_allclose([model.joint_map[n].limit.velocity for n in JOINT_NAMES],
                                [2.094, 2.094, 3.14, 3.14, 3.14, 3.14], atol=2e-3)

@@ -54,13 +54,15 @@ from typing import Sequence
 import numpy as np
 
 from twin.config import load_toml
+from twin.model.ur10 import UR10
 from twin.robot.interfaces import CB3_PERIOD
 
 #: servoj parameter ranges the controller accepts (URScript manual)
 LOOKAHEAD_RANGE = (0.03, 0.2)  # s
 GAIN_RANGE = (100.0, 2000.0)
-#: UR10 joint speed maxima, rad/s, base..wrist3 (docs/sources.md s5): the servo's speed caps by default
-UR10_JOINT_SPEED_MAX = (2.094, 2.094, 3.14, 3.14, 3.14, 3.14)
+#: UR10 joint speed maxima, rad/s, base..wrist3: the servo's speed caps by default. The one source is
+#: twin.model.ur10.UR10.qd_max; this name is kept because bridge.rtde.emulator imports it from here.
+UR10_JOINT_SPEED_MAX = UR10.qd_max
 #: joint acceleration cap of the modelled servoj, rad/s^2 (an assumption: see the module docstring)
 SERVO_ACCEL_MAX = 40.0
 #: rad: "at the target" (rounding), where the speed towards the target must come to zero from both sides

@@ -17,7 +17,7 @@ solution) is computed and checked before anything moves. Both give up with Robot
 seconds of robot time (counted in periods, so a simulation and the real clock behave alike). Any RobotError in
 between stops the arm (best effort) and propagates unchanged.
 
-Pure: imports no pybullet (the kinematics default to twin.model.ur10, imported when first needed).
+Pure: imports no pybullet. The kinematics and the default speed caps are twin.model.ur10's (the UR10's one source).
 """
 from __future__ import annotations
 
@@ -27,11 +27,9 @@ from typing import Any, Sequence
 
 import numpy as np
 
+from twin.model import ur10
 from twin.robot.interfaces import RobotError, RobotState, RobotTimeout, SafetyViolation
 from twin.robot.trajectory import JointTrajectory, LineTrajectory, joint_path_for_line, positive_number
-
-#: UR10 joint speed maxima, rad/s (docs/sources.md s5); the default caps if a backend gives none.
-UR10_JOINT_SPEED_MAX = (2.094, 2.094, 3.14, 3.14, 3.14, 3.14)
 
 
 class UnreachableMove(SafetyViolation, ValueError):
@@ -42,8 +40,9 @@ class StreamingRobot(abc.ABC):
     """Base class: subclasses supply the streaming primitives, this class the blocking moves."""
 
     period: float
-    #: per-joint speed caps the move profiles respect, rad/s (backends set it from their safety config)
-    joint_speed_caps: tuple[float, ...] = UR10_JOINT_SPEED_MAX
+    #: per-joint speed caps the move profiles respect, rad/s (backends set it from their safety config; if one
+    #: gives none, the UR10's joint speed maxima, twin.model.ur10.UR10.qd_max)
+    joint_speed_caps: tuple[float, ...] = ur10.UR10.qd_max
     #: TCP speed cap the joint moves respect (m/s; None: none); backends set it from their safety config
     tcp_speed_cap: float | None = None
     #: a move has arrived when every joint is within this of the goal (rad) ...
@@ -78,8 +77,6 @@ class StreamingRobot(abc.ABC):
     def kinematics(self):
         """An object with fk(q) -> 4x4, ik_nearest(T, q_ref) -> q, pose_to_matrix(x, y, z, rx, ry, rz) -> 4x4."""
         if self._kinematics is None:
-            from twin.model import ur10
-
             self._kinematics = ur10
         return self._kinematics
 
@@ -248,4 +245,4 @@ class StreamingRobot(abc.ABC):
         return self.stream(path, goal, self._timeout(line.duration, timeout), "move_l")
 
 
-__all__ = ["StreamingRobot", "UnreachableMove", "UR10_JOINT_SPEED_MAX"]
+__all__ = ["StreamingRobot", "UnreachableMove"]
