@@ -6,7 +6,8 @@ import pytest
 from scipy import integrate
 
 from twin.model.geometry import ConeGeometry, load_preset
-from twin.model.kinematics import ConeKinematics, angular_velocity_world, body_rotation, euler_from_rotation
+from twin.model.kinematics import (ConeKinematics, angular_velocity_world, body_rotation, closed_form_tilt,
+                                   euler_from_rotation)
 
 AB, H = 1.35, 1.26
 GEOM = load_preset().geometry
@@ -28,6 +29,28 @@ def test_annulus_radii_closed_form(kin):
         c = kin.configuration(apex, 0.7, phi)
         assert c.contact[2] == pytest.approx(0.0, abs=1e-14)
         assert np.hypot(*(c.contact[:2] - apex[:2])) == pytest.approx(r, abs=1e-13)
+
+
+def test_closed_form_tilt_is_one_formula_for_floats_complex_and_arrays(kin):
+    """The one closed form, with math, cmath and numpy: the apex height it implies is h, the three agree, and its
+    complex-step derivative is the kinematic dtheta/dphi = v sin(theta) / u (module docstring) to rounding."""
+    import cmath
+
+    phis = np.linspace(-2.0, 2.0, 41)
+    th_np = closed_form_tilt(kin, phis, H, np)
+    for phi, th in zip(phis, th_np):
+        th_m = closed_form_tilt(kin, float(phi), H)
+        assert th_m == kin.tilt(float(phi), H)
+        assert th == pytest.approx(th_m, abs=1e-15)
+        c = kin.R - kin.d * math.cos(phi)
+        assert kin.H * math.cos(th_m) + c * math.sin(th_m) == pytest.approx(H, abs=1e-14)
+        step = 1e-30
+        z = closed_form_tilt(kin, complex(float(phi), step), H, cmath)
+        assert z.real == pytest.approx(th_m, abs=1e-15)
+        u, v = kin.uv(float(phi), th_m)
+        assert z.imag / step == pytest.approx(v * math.sin(th_m) / u, rel=1e-12, abs=1e-15)
+    with pytest.raises(ValueError, match="unreachable"):
+        kin.tilt(0.0, 10.0)
 
 
 def test_configuration_consistency(kin):
