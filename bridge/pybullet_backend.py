@@ -4,7 +4,11 @@ Each `sync()` advances the simulation by exactly one control period (0.008 s CB3
 `step_fn` (default: the arm's own `step`; pass a scene's step so the arm and the object advance together), and
 returns a RobotState: q, qd from the arm, target_q = the controller's setpoint (below), tcp_pose by twin.model.ur10
 forward kinematics, modes. No wall-clock sleep unless `realtime=True` (then sync() paces to the period like a
-robot).
+robot, on `pace_clock`, a twin.robot.clock.WallClock by default).
+
+`clock` is the twin's time, a twin.robot.clock.SimClock on the arm's simulation time whose sleep_until(t) syncs
+period by period until t: a controller given `robot.clock` waits in simulation time here and in wall time on
+the UR10 (RtdeRobot.clock), and the host watchdog below times out on it.
 
 The controller between the commands and the joints is the one the RTDE emulator (bridge.rtde.emulator) plays:
 twin.robot.servo_model.ServoJ, the project's approximation of UR's servoj. `servo_j(q)` goes through the same
@@ -16,32 +20,38 @@ here and through RtdeRobot + the emulator (tests/bridge/test_pybullet_backend.py
 setpoint lags a stream by lookahead_time + 1/gain (0.103 s at the defaults) on both.
 
 `stop()` ramps every joint's setpoint speed to zero at the safety config's `stop_decel` (4 rad/s^2, the servo
-program's stopj deceleration) and holds; so does the host watchdog, on simulation time: when servoing and no
-command came for `watchdog_timeout` (50 ms), sync() stops the arm (counted in `watchdog_trips`).
+program's stopj deceleration) and holds; so does the host watchdog (bridge.safety.HostWatchdog, the trip both
+backends share), on simulation time: when servoing and no command came for `watchdog_timeout` (50 ms), sync()
+stops the arm (counted in `watchdog_trips`) and the next servo_j raises WatchdogTripped.
 
 Faults can be injected for dry runs: `trigger_protective_stop()` holds the arm where it is at once (setpoint =
 actual joints, as the emulator's protective stop) and makes sync() raise ProtectiveStop until
 `unlock_protective_stop()`. A setpoint the arm refuses (beyond a joint limit) is a protective stop too, as on
-the emulator. `state()` reads the state without stepping and never raises. After moving the arm by other
-means (arm.reset_joints, a scene reset) call `reset_setpoint()`: the setpoint holds where it was, otherwise.
+the emulator. `trigger_link_lost()` plays a dropped RTDE link: sync() and servo_j raise LinkLost (no period
+passes, as no package arrives) and the arm's own servo is left braking to rest, as the controller stops a
+robot whose host went silent, until `restore_link()`. After close() sync(), servo_j, the moves and
+reset_setpoint() raise RobotClosed; stop() and close() do nothing. `state()` reads the state without stepping
+and never raises. After moving the arm by other means (arm.reset_joints, a scene reset) call
+`reset_setpoint()`: the setpoint holds where it was, otherwise.
 """
 from __future__ import annotations
 
 import math
-import time
 from typing import Callable, Sequence
 
 import numpy as np
 
 from bridge.safety import SafetyConfig, SafetyFilter
+from twin.robot.clock import SimClock, WallClock
 from twin.robot.interfaces import (
     CB3_PERIOD,
+    Clock,
+    LinkLost,
     ProtectiveStop,
     RobotMode,
     RobotState,
     RuntimeState,
     SafetyMode,
-    SafetyViolation,
     SimulatedArm,
 )
 from twin.robot.streaming import StreamingRobot
@@ -71,6 +81,7 @@ class PyBulletRobot(StreamingRobot):
         step_fn: Callable[[float], None] | None = None,
         kinematics=None,
         servo: ServoConfig | None = None,
+        pace_clock: Clock | None = None,
     ):
         if not (isinstance(period, (int, float)) and math.isfinite(period) and period > 0):
             raise ValueError(f"period must be a positive number of seconds, got {period!r}")
@@ -86,6 +97,8 @@ class PyBulletRobot(StreamingRobot):
         self.arm = arm
         self.period = float(period)
         self.realtime = bool(realtime)
+        self.clock = SimClock(self._sim_time, self.sync)
+        self.pace_clock = pace_clock if pace_clock is not None else WallClock()
         self._step = step_fn if step_fn is not None else arm.step
         if kinematics is not None:
             self.kinematics = kinematics
@@ -101,12 +114,19 @@ class PyBulletRobot(StreamingRobot):
         self._mode = "hold"  # "servo" (servoj towards _command), "stop" (ramp down), "hold"
         self._servoing = False
         self._protective_stop = False
+        self._link_lost = False
         self._closed = False
         self._next_wall: float | None = None
-        self.watchdog_trips = 0
-        self._watchdog_tripped = False
         self.syncs = 0
         self._state = self.state()
+
+    def _sim_time(self) -> float:
+        return float(self.arm.time)
+
+    @property
+    def watchdog_trips(self) -> int:
+        """Host watchdog trips so far (bridge.safety.HostWatchdog.trips)."""
+        return self.filter.watchdog.trips
 
     # ---- state ------------------------------------------------------------------------------------------
     def state(self) -> RobotState:
@@ -155,25 +175,22 @@ class PyBulletRobot(StreamingRobot):
 
     def sync(self) -> RobotState:
         """Advance exactly one period and return the state (ProtectiveStop while one is active)."""
-        if self._closed:
-            raise ValueError("sync: the robot is closed")
+        self.check_open("sync")
+        self._check_link("sync")
         if self.realtime:
-            now = time.monotonic()
+            now = self.pace_clock.now()
             if self._next_wall is None:
                 self._next_wall = now
             self._next_wall += self.period
-            delay = self._next_wall - now
-            if delay > 0:
-                time.sleep(delay)
-            elif delay < -self.period:  # fell behind by more than a period: re-anchor, don't burst
+            if self._next_wall > now:
+                self.pace_clock.sleep_until(self._next_wall)
+            elif self._next_wall < now - self.period:  # fell behind by more than a period: re-anchor, don't burst
                 self._next_wall = now
         self._advance_setpoint()
         self._step(self.period)
         self.syncs += 1
-        if self._servoing and self.filter.watchdog.expired(self.arm.time):
-            self.watchdog_trips += 1
-            self._watchdog_tripped = True
-            self._begin_stop()
+        if self._servoing:
+            self.filter.watchdog.poll(self.clock.now(), self._begin_stop)
         self._state = self.state()
         if self._protective_stop:
             raise ProtectiveStop("protective stop (injected in the twin): clear it with unlock_protective_stop()")
@@ -185,24 +202,21 @@ class PyBulletRobot(StreamingRobot):
         The servo model tracks it from the next sync() on. lookahead_time / gain: None keeps the current ones
         (initially the servo config's, 0.1 s / 300), a value sets them from now on -- as RtdeRobot.servo_j does,
         so a controller gets the same servo on both backends. The first call after a watchdog trip raises
-        SafetyViolation (the stream was broken, the arm stopped)."""
+        WatchdogTripped (the stream was broken, the arm stopped)."""
+        self.check_open("servo_j")
         cur_la, cur_g = self.servo.params
         lookahead_time = cur_la if lookahead_time is None else lookahead_time
         gain = cur_g if gain is None else gain
         check_servo_parameters(lookahead_time, gain)
-        if self._watchdog_tripped:
-            self._watchdog_tripped = False
-            raise SafetyViolation(
-                f"host watchdog: no command for more than {self.filter.config.watchdog_timeout} s, the arm was "
-                f"stopped; restart the stream from the current state"
-            )
+        self._check_link("servo_j")
+        self.filter.watchdog.raise_if_tripped()
         cmd = self.filter.filter(q, self._state)
         if (lookahead_time, gain) != self.servo.params:
             self.servo.set_parameters(lookahead_time, gain)
         self._command = np.array(cmd, dtype=float)
         self._mode = "servo"
         self._servoing = True
-        self.filter.watchdog.feed(self.arm.time)
+        self.filter.watchdog.feed(self.clock.now())
 
     def check_target(self, q: Sequence[float]) -> None:
         self.filter.check_target(q)
@@ -225,7 +239,9 @@ class PyBulletRobot(StreamingRobot):
     def stop(self) -> None:
         """Decelerate (the setpoint ramps down at the safety config's stop_decel) and hold where it comes to rest.
 
-        Like stopj in the servo program: the ramp runs over the following sync() calls."""
+        Like stopj in the servo program: the ramp runs over the following sync() calls. Closed: nothing to do."""
+        if self._closed:
+            return
         if self._mode == "servo":
             self._begin_stop()
         else:
@@ -238,6 +254,11 @@ class PyBulletRobot(StreamingRobot):
         limits), so a scene stepped on afterwards still sees the arm come to rest."""
         if self._closed:
             return
+        self._park()
+        self._closed = True
+
+    def _park(self) -> None:
+        """Nobody syncs any more: leave the arm's own servo on the stop ramp's resting point (within the limits)."""
         c = self.filter.config
         if not self.servo.at_rest:
             target = braking_target(self.servo.q, self.servo.qd, c.stop_decel)
@@ -248,14 +269,14 @@ class PyBulletRobot(StreamingRobot):
                 pass
         self._mode = "hold"
         self._servoing = False
-        self._closed = True
+        self._command = None
+        self.filter.reset()
 
     def reset_setpoint(self) -> None:
         """The arm was put somewhere by other means (arm.reset_joints, a scene reset): make the setpoint its
         joints, at rest, and forget the stream (otherwise the next sync() servos it back to the old setpoint,
         as a controller would)."""
-        if self._closed:
-            raise ValueError("reset_setpoint: the robot is closed")
+        self.check_open("reset_setpoint")
         self._hold_actual()
         self._state = self.state()
 
@@ -269,6 +290,21 @@ class PyBulletRobot(StreamingRobot):
     def unlock_protective_stop(self) -> None:
         self._protective_stop = False
         self._state = self.state()
+
+    def trigger_link_lost(self) -> None:
+        """The link drops: sync() and servo_j raise LinkLost until restore_link(); the arm brakes to rest."""
+        self._park()
+        self._link_lost = True
+
+    def restore_link(self) -> None:
+        """The link is back: the setpoint is the arm's joints, at rest (the stream starts again from there)."""
+        self._link_lost = False
+        self._hold_actual()
+        self._state = self.state()
+
+    def _check_link(self, what: str) -> None:
+        if self._link_lost:
+            raise LinkLost(f"{what}: link lost (injected in the twin): restore it with restore_link()")
 
 
 __all__ = ["PyBulletRobot", "braking_target", "check_servo_parameters"]

@@ -20,7 +20,8 @@ joint speed maxima qd_max (120 deg/s base and shoulder, 180 deg/s the others). T
 cap x period (+ a relative tolerance of 1e-9 for rounding).
 
 `HostWatchdog`: the host side of "stop when commands stop": armed by the first command, expired when no command
-came for `watchdog_timeout` (50 ms) of the backend's clock; the backends stop the arm then.
+came for `watchdog_timeout` (50 ms) of the backend's clock (robot.clock); it stops the arm then, and the next
+command raises WatchdogTripped (a SafetyViolation) once. Both backends use this one trip.
 
 `check_address_armed(host, armed)`: a non-loopback robot address needs an explicit arming flag.
 """
@@ -45,6 +46,7 @@ from twin.robot.interfaces import (
     RuntimeState,
     SafetyMode,
     SafetyViolation,
+    WatchdogTripped,
 )
 
 JUMP_POLICIES = ("reject", "scale")
@@ -114,7 +116,16 @@ class SafetyConfig:
 
 
 class HostWatchdog:
-    """Expires `timeout` seconds after the last `feed()`, on whatever clock the caller passes in."""
+    """Expires `timeout` seconds after the last `feed()`, on whatever clock the caller passes in.
+
+    The trip, written once for both backends (bridge.pybullet_backend, bridge.rtde.backend):
+
+        servo_j:  watchdog.raise_if_tripped(); ...; watchdog.feed(clock.now())
+        periodic: if streaming: watchdog.poll(clock.now(), stop_the_arm)
+
+    poll() stops the arm (the backend's `stop` callable), counts the trip in `trips` and latches it; the next
+    servo_j raises WatchdogTripped once (the stream was broken), the one after goes through.
+    """
 
     def __init__(self, timeout: float):
         if not (math.isfinite(timeout) and timeout > 0):
@@ -122,6 +133,7 @@ class HostWatchdog:
         self.timeout = float(timeout)
         self.last: float | None = None
         self.trips = 0
+        self.tripped = False  # latched by poll(), cleared by raise_if_tripped()
 
     def feed(self, now: float) -> None:
         self.last = float(now)
@@ -140,6 +152,23 @@ class HostWatchdog:
         self.last = None
         self.trips += 1
         return True
+
+    def poll(self, now: float, stop: Callable[[], object]) -> bool:
+        """If expired at `now`: call `stop()` (stop the arm), latch the trip for the next command; True then."""
+        if not self.expired(now):
+            return False
+        self.tripped = True
+        stop()
+        return True
+
+    def raise_if_tripped(self) -> None:
+        """Raise WatchdogTripped once after a trip (the next command after it goes through)."""
+        if self.tripped:
+            self.tripped = False
+            raise WatchdogTripped(
+                f"host watchdog: no command for more than {self.timeout} s, the arm was stopped; restart the "
+                f"stream from the current state"
+            )
 
 
 def check_state(state: RobotState) -> None:

@@ -14,25 +14,31 @@ stopped the arm; the host stops commanding), NotRunning when robot_mode is not R
 PLAYING (e.g. the program ended: `restart_program()`), LinkLost when the link drops (EOF/reset: at once) or
 stalls (no package within the stall window: `stall_timeout` s or `stall_periods` periods; default max(2
 periods, 0.25 s), bridge.rtde.client.stall_window -- the watchdogs below protect the arm meanwhile),
-SafetyViolation when the filter refuses a command or the program
-reports a fault (stale counter, jump).
+SafetyViolation when the filter refuses a command or the program reports a fault (stale counter, jump),
+WatchdogTripped (a SafetyViolation) on the first servo_j after a host watchdog trip, ControllerRefused when the
+controller refuses the RTDE set-up (protocol version, a recipe, the start), RobotClosed after close() (stop()
+and close() then do nothing).
 
 Watchdogs: the program arms the controller's rtde_set_watchdog on the counter register (stop the program
-after 100 ms without a package; the program's STALE fault stops the arm after 40 ms in servo mode). On the host, a small thread (`keepalive=True`) (a) sends STOP when servoing and no
-servo_j came for `watchdog_timeout` (50 ms, wall clock) and (b) while not servoing (IDLE/STOP) refreshes the
-registers every 20 ms so an idle host does not trip the controller watchdog. If the host process dies, both
-stop and the controller's watchdog stops the arm.
+after 100 ms without a package; the program's STALE fault stops the arm after 40 ms in servo mode). On the
+host, a small thread (`keepalive=True`) (a) polls the host watchdog (bridge.safety.HostWatchdog, the trip the
+PyBullet backend shares), which sends STOP when servoing and no servo_j came for `watchdog_timeout` (50 ms) and
+(b) while not servoing (IDLE/STOP) refreshes the registers every 20 ms so an idle host does not trip the
+controller watchdog. If the host process dies, both stop and the controller's watchdog stops the arm.
+
+Time: `clock` is a twin.robot.clock.WallClock (the UR10 runs on wall time); the watchdog, the keepalive and the
+program start's deadline read it, and a controller given `robot.clock` paces on it.
 """
 from __future__ import annotations
 
 import threading
-import time
 from typing import Sequence
-
 
 from bridge.rtde import script as rs
 from bridge.rtde.client import RtdeClient, check_stall_arguments
+from bridge.rtde.codec import RtdeError
 from bridge.safety import SafetyConfig, SafetyFilter, check_address_armed, check_state
+from twin.robot.clock import WallClock
 from twin.robot.interfaces import (
     CB3_PERIOD,
     E_SERIES_PERIOD,
@@ -41,6 +47,7 @@ from twin.robot.interfaces import (
     RobotError,
     RobotState,
     SafetyViolation,
+    WatchdogTripped,
 )
 from twin.robot.streaming import StreamingRobot
 from twin.robot.servo_model import check_servo_parameters
@@ -61,6 +68,11 @@ PROTECTIVE_STOP_BIT = 1 << 2
 EMERGENCY_STOP_BIT = 1 << 7
 KEEPALIVE_INTERVAL = 0.02  # s between register refreshes while not servoing
 WATCHDOG_POLL = 0.005  # s
+
+
+class ControllerRefused(RobotError):
+    """The controller refused the RTDE set-up: no common protocol version, a recipe (NOT_FOUND / IN_USE fields),
+    or the start of synchronisation. The RTDE client's error (bridge.rtde.codec.RtdeError) is its cause."""
 
 
 def period_for_version(version: Sequence[int] | None) -> float:
@@ -104,21 +116,23 @@ class RtdeRobot(StreamingRobot):
         self._script_port = script_port
         if kinematics is not None:
             self.kinematics = kinematics
+        self.clock = WallClock()
         self._lock = threading.Lock()
         self._counter = 0
         self._mode = rs.MODE_IDLE
-        self._last_cmd_t = 0.0
         self._last_send_t = 0.0
         self._target: tuple[float, ...] = (0.0,) * 6
         self._closed = False
         self._thread: threading.Thread | None = None
         self._thread_stop = threading.Event()
-        self.watchdog_trips = 0
-        self._watchdog_tripped = False
         self.sent = 0
         self.faults_seen: list[str] = []
 
-        self.client = RtdeClient(host, rtde_port, timeout, stall_periods=stall_periods, stall_timeout=stall_timeout)
+        try:
+            self.client = RtdeClient(host, rtde_port, timeout, stall_periods=stall_periods,
+                                     stall_timeout=stall_timeout)
+        except RtdeError as exc:
+            raise ControllerRefused(f"RTDE set-up with {host}:{rtde_port} refused: {exc}") from exc
         try:
             self.period = float(period or period_for_version(self.client.controller_version))
             self._setup_filter(safety)
@@ -134,9 +148,17 @@ class RtdeRobot(StreamingRobot):
             if keepalive:
                 self._thread = threading.Thread(target=self._keepalive, name=f"rtde-robot-{host}", daemon=True)
                 self._thread.start()
+        except RtdeError as exc:  # a recipe or the start refused (the client's own errors, not RobotErrors)
+            self._shutdown_client()
+            raise ControllerRefused(f"RTDE set-up with {host}:{rtde_port} refused: {exc}") from exc
         except BaseException:
             self._shutdown_client()
             raise
+
+    @property
+    def watchdog_trips(self) -> int:
+        """Host watchdog trips so far (bridge.safety.HostWatchdog.trips)."""
+        return self.filter.watchdog.trips
 
     def _setup_filter(self, safety) -> None:
         if isinstance(safety, SafetyFilter):
@@ -151,6 +173,7 @@ class RtdeRobot(StreamingRobot):
     # ---- program ----------------------------------------------------------------------------------------
     def start_program(self, wait: bool = True) -> None:
         """Upload the servo program to port 30003 and (by default) wait until it reports READY and PLAYING."""
+        self.check_open("start_program")
         with self._lock:
             self._mode = rs.MODE_IDLE
         self.filter.reset()
@@ -159,7 +182,7 @@ class RtdeRobot(StreamingRobot):
                          armed=self.armed, timeout=self.timeout)
         if not wait:
             return
-        deadline = time.monotonic() + self.timeout
+        deadline = self.clock.now() + self.timeout
         while True:
             pkg = self.client.receive_latest(timeout=self.timeout)
             st = self._to_state(pkg)
@@ -168,7 +191,7 @@ class RtdeRobot(StreamingRobot):
             if st.can_move and status in (rs.STATUS_READY, rs.STATUS_SERVOING, rs.STATUS_STOPPED):
                 self._target = tuple(st.target_q)
                 return
-            if time.monotonic() > deadline:
+            if self.clock.now() > deadline:
                 check_state(st)
                 raise NotRunning(f"the servo program did not report READY within {self.timeout} s "
                                  f"(status {rs.STATUS_NAMES.get(status, status)})")
@@ -186,19 +209,19 @@ class RtdeRobot(StreamingRobot):
         values = [mode, self._counter, *[float(v) for v in q], self.period, self.lookahead_time, self.gain]
         self.client.send(self.in_recipe, values)
         self._mode = mode
-        self._last_send_t = time.monotonic()
+        self._last_send_t = self.clock.now()
         self.sent += 1
+
+    def _stop_locked(self) -> None:
+        self._send_locked(rs.MODE_STOP, self._target)
 
     def _keepalive(self) -> None:
         while not self._thread_stop.wait(WATCHDOG_POLL):
             try:
                 with self._lock:
-                    now = time.monotonic()
+                    now = self.clock.now()
                     if self._mode == rs.MODE_SERVO:
-                        if now - self._last_cmd_t > self.filter.config.watchdog_timeout:
-                            self.watchdog_trips += 1
-                            self._watchdog_tripped = True
-                            self._send_locked(rs.MODE_STOP, self._target)
+                        self.filter.watchdog.poll(now, self._stop_locked)
                     elif now - self._last_send_t > KEEPALIVE_INTERVAL:
                         self._send_locked(self._mode, self._target)
             except RobotError:
@@ -238,8 +261,7 @@ class RtdeRobot(StreamingRobot):
     # ---- Robot ------------------------------------------------------------------------------------------
     def sync(self) -> RobotState:
         """Block until the next data package (one period); raise if the robot cannot take motion."""
-        if self._closed:
-            raise ValueError("sync: the robot is closed")
+        self.check_open("sync")
         try:
             pkg = self.client.receive_latest(timeout=self.client.stall_timeout)
         except LinkLost:
@@ -263,33 +285,35 @@ class RtdeRobot(StreamingRobot):
     def servo_j(self, q: Sequence[float], *, lookahead_time: float | None = None, gain: float | None = None) -> None:
         """Joint target for the coming period, through the safety filter, into the registers.
 
-        The first call after a host watchdog trip raises SafetyViolation (the stream was broken; the arm
+        The first call after a host watchdog trip raises WatchdogTripped (the stream was broken; the arm
         stopped); the next one is measured from the controller's target again."""
+        self.check_open("servo_j")
         if lookahead_time is not None or gain is not None:
             lt = self.lookahead_time if lookahead_time is None else lookahead_time
             g = self.gain if gain is None else gain
             check_servo_parameters(lt, g)
             self.lookahead_time, self.gain = float(lt), float(g)
-        with self._lock:
-            tripped, self._watchdog_tripped = self._watchdog_tripped, False
-        if tripped:
-            self.filter.reset()
-            raise SafetyViolation(
-                f"host watchdog: no command for more than {self.filter.config.watchdog_timeout} s, the arm was "
-                f"stopped; restart the stream from the current state"
-            )
+        if not self.client.connected:  # dropped (not merely stalled): nothing can be sent
+            raise LinkLost(f"servo_j: the RTDE link to {self.host} is down")
+        try:
+            with self._lock:
+                self.filter.watchdog.raise_if_tripped()
+        except WatchdogTripped:
+            self.filter.reset()  # the next command is measured from the controller's target
+            raise
         cmd = self.filter.filter(q, self._state)
         with self._lock:
-            self._last_cmd_t = time.monotonic()
             self._send_locked(rs.MODE_SERVO, cmd)
             self._target = cmd
-        self.filter.watchdog.feed(self._last_cmd_t)
+            self.filter.watchdog.feed(self.clock.now())
 
     def check_target(self, q: Sequence[float]) -> None:
         self.filter.check_target(q)
 
     def stop(self) -> None:
-        """stopj on the controller (the program's STOP mode); the arm decelerates and holds."""
+        """stopj on the controller (the program's STOP mode); the arm decelerates and holds. Closed: nothing."""
+        if self._closed:
+            return
         with self._lock:
             self._send_locked(rs.MODE_STOP, self._state.q)
         self.filter.reset()
@@ -326,4 +350,4 @@ class RtdeRobot(StreamingRobot):
         self.close()
 
 
-__all__ = ["RtdeRobot", "OUTPUT_FIELDS", "period_for_version"]
+__all__ = ["ControllerRefused", "RtdeRobot", "OUTPUT_FIELDS", "period_for_version"]

@@ -143,7 +143,7 @@ def render_script(config: ServoScriptConfig | None = None) -> str:
         "FAULT_BAD_MODE": FAULT_BAD_MODE,
         "WATCHDOG_HZ": f"{c.watchdog_hz:.6g}",
         "STALE_LIMIT": c.stale_limit,
-        "MAX_STEP": f"{c.max_step:.6g}",
+        "MAX_STEP": repr(float(c.max_step)),  # exactly (pi x period is not a short decimal): the text round-trips
         "STOP_DECEL": f"{c.stop_decel:.6g}",
         "SERVO_T_MIN": f"{c.period:.6g}",
     }

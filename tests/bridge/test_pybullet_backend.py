@@ -11,8 +11,9 @@ from bridge.pybullet_backend import PyBulletRobot, braking_target
 from bridge.safety import SafetyConfig
 from twin.model import ur10
 from twin.sim.arm import Ur10Arm
-from twin.robot.interfaces import ProtectiveStop, Robot, SafetyViolation
+from twin.robot.interfaces import LinkLost, ProtectiveStop, Robot, SafetyViolation
 from twin.robot.trajectory import JointTrajectory
+from robot_contract import check_robot_contract
 
 Q0 = (0.0, -1.2, 1.5, -1.9, -1.5708, 0.0)
 GOAL = (0.8, -1.0, 1.2, -1.7, -1.5708, 0.5)
@@ -338,3 +339,77 @@ def test_servo_stream_gives_the_emulators_setpoints_exactly(period, version):
         emu.close()
         twin_arm.close()
         emu_arm.close()
+
+
+def test_the_robot_contract(arm):
+    """Each documented failure raises its RobotError subclass (tests/robot_contract.py, shared with RtdeRobot):
+    safety violation, move timeout, host watchdog trip, protective stop and link loss (injected), closed."""
+
+    class Faults:
+        def protective_stop(self):
+            r.trigger_protective_stop()
+
+        def cut_link(self):
+            r.trigger_link_lost()
+
+    r = PyBulletRobot(arm, 0.008)
+    check_robot_contract(r, Faults())
+
+
+def test_clock_is_simulation_time_and_sleeping_syncs(arm):
+    r = PyBulletRobot(arm, 0.008)
+    assert r.clock.now() == arm.time
+    t0 = r.clock.now()
+    r.clock.sleep_until(t0 + 0.1)  # 0.1 s of simulation time: 13 syncs of 8 ms (the last one reaches past it)
+    assert r.syncs == 13 and r.clock.now() == pytest.approx(t0 + 0.104, abs=1e-12)
+    r.clock.sleep_until(t0)  # the past: at once
+    assert r.syncs == 13
+
+
+def test_link_lost_injection_and_restore(arm):
+    r = PyBulletRobot(arm, 0.008)
+    st = r.sync()
+    q = np.array(st.q)
+    for _ in range(30):
+        q[0] += 0.004
+        r.servo_j(q)
+        r.sync()
+    t = arm.time
+    r.trigger_link_lost()
+    with pytest.raises(LinkLost):
+        r.sync()
+    with pytest.raises(LinkLost):
+        r.servo_j(q)
+    assert arm.time == t  # no package, no period
+    for _ in range(300):  # the scene stepped by other means: the arm's own servo brakes it to rest
+        arm.step(arm.time_step)
+    assert np.max(np.abs(arm.joint_velocities())) < 1e-3
+    r.restore_link()
+    st = r.sync()
+    assert st.can_move
+    r.servo_j(st.target_q)  # streaming again from where the arm is
+
+
+def test_realtime_paces_on_its_pace_clock(arm):
+    class FakeWall:
+        def __init__(self):
+            self.t = 100.0
+            self.sleeps = []
+
+        def now(self):
+            return self.t
+
+        def sleep_until(self, t):
+            self.sleeps.append(t)
+            self.t = t
+
+    wall = FakeWall()
+    r = PyBulletRobot(arm, 0.008, realtime=True, pace_clock=wall)
+    for _ in range(3):
+        r.sync()
+    assert wall.sleeps == pytest.approx([100.008, 100.016, 100.024])
+    wall.t += 1.0  # the host fell behind by a second: re-anchor, no burst of catch-up syncs
+    r.sync()
+    assert wall.sleeps[-1] == pytest.approx(100.024)
+    r.sync()
+    assert wall.sleeps[-1] == pytest.approx(101.032)

@@ -17,7 +17,8 @@ from bridge.safety import (
 )
 from twin.model import ur10
 from twin.model.ur10 import UR10
-from twin.robot.interfaces import NotRunning, ProtectiveStop, RobotState, RuntimeState, SafetyMode, SafetyViolation, RobotMode
+from twin.robot.interfaces import (NotRunning, ProtectiveStop, RobotMode, RobotState, RuntimeState, SafetyMode,
+                                   SafetyViolation, WatchdogTripped)
 
 # The filter's kinematics are twin.model.ur10's (its default). A DH table was written out here once "so the filter
 # is tested against an independent FK", but no test compared the two: the filter and the expectations both used
@@ -143,6 +144,29 @@ def test_watchdog():
     assert w.expired(1.0501)
     assert not w.expired(2.0)  # fires once
     assert w.trips == 1
+
+
+def test_watchdog_trip_stops_once_and_is_reported_once():
+    w = HostWatchdog(0.05)
+    stops = []
+    w.raise_if_tripped()  # nothing tripped: nothing raised
+    assert not w.poll(10.0, lambda: stops.append("x"))  # not armed
+    w.feed(1.0)
+    assert not w.poll(1.05, lambda: stops.append("x"))
+    assert w.poll(1.0501, lambda: stops.append("stop"))
+    assert stops == ["stop"] and w.trips == 1 and w.tripped and not w.armed
+    assert not w.poll(2.0, lambda: stops.append("x"))  # stops the arm once
+    w.disarm()  # a stop() after the trip does not hide it from the next command
+    with pytest.raises(WatchdogTripped, match="host watchdog: no command for more than 0.05 s") as e:
+        w.raise_if_tripped()
+    assert isinstance(e.value, SafetyViolation)
+    w.raise_if_tripped()  # reported once
+    assert stops == ["stop"]
+
+
+def test_default_limits_are_the_ur10s():
+    c = SafetyConfig()
+    assert c.joint_min == UR10.q_min and c.joint_max == UR10.q_max and c.joint_speed_max == UR10.qd_max
 
 
 def test_config_validation_and_toml(tmp_path):

@@ -13,9 +13,9 @@ import numpy as np
 import pytest
 from hypothesis import given, settings, strategies as st
 
+from twin.model.ur10 import UR10
 from twin.robot.servo_model import (
     SERVO_ACCEL_MAX,
-    UR10_JOINT_SPEED_MAX,
     ServoConfig,
     ServoJ,
     check_servo_parameters,
@@ -23,7 +23,7 @@ from twin.robot.servo_model import (
 )
 
 Q0 = (0.0, -1.5708, 1.5708, -1.5708, -1.5708, 0.0)
-QD_MAX = np.array(UR10_JOINT_SPEED_MAX)
+QD_MAX = np.array(UR10.qd_max)
 REPO = Path(__file__).resolve().parents[2]
 
 

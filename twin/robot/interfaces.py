@@ -62,6 +62,10 @@ class RobotError(RuntimeError):
     """Base class of every robot-side failure the controller must handle."""
 
 
+class RobotClosed(RobotError):
+    """The robot was closed: it takes no more syncs or commands (stop() and close() do nothing then)."""
+
+
 class ProtectiveStop(RobotError):
     """The controller reports a protective (or emergency) stop; cleared only via the dashboard."""
 
@@ -80,6 +84,11 @@ class RobotTimeout(RobotError):
 
 class SafetyViolation(RobotError):
     """The safety filter refused a command (NaN, limit, jump, workspace)."""
+
+
+class WatchdogTripped(SafetyViolation):
+    """The host watchdog stopped the arm: no command came for its timeout while streaming. Raised once, by the
+    next servo_j (the stream was broken); the one after is measured from the held target again."""
 
 
 # ---- robot -------------------------------------------------------------------------------------------------
@@ -115,10 +124,17 @@ class Robot(Protocol):
 
     Streaming: call `servo_j(q)` once per period after `sync()`. `stop()` decelerates and holds.
     Blocking `move_j` / `move_l` are built on the streaming calls (see twin.robot.trajectory / StreamingRobot).
-    Every method raises a RobotError subclass on failure.
+    `clock` is the robot's time (wall time on the UR10, simulation time on the twin: twin.robot.clock), the
+    one a controller paces and times out on, so it is right on both.
+
+    Every failure of the robot is a RobotError subclass: ProtectiveStop, NotRunning, LinkLost, RobotTimeout,
+    SafetyViolation (WatchdogTripped after a host watchdog trip), RobotClosed after close() (then stop() and
+    close() do nothing). A malformed argument (wrong length, a servoj gain outside 100-2000) is a ValueError,
+    a programming error rather than a failure of the robot.
     """
 
     period: float
+    clock: Clock
 
     def sync(self) -> RobotState: ...
 
@@ -138,6 +154,18 @@ class Robot(Protocol):
 
 
 # ---- IMU ---------------------------------------------------------------------------------------------------
+class ImuError(RuntimeError):
+    """Base class of every IMU-side failure (its own hierarchy: an IMU is not the robot)."""
+
+
+class ImuLinkLost(ImuError):
+    """The IMU's port could not be opened, or was lost and could not be reopened within the retry budget."""
+
+
+class ImuClosed(ImuError):
+    """The IMU was closed: read() raises this, samples() ends."""
+
+
 @dataclass(frozen=True)
 class ImuSample:
     """One IMU sample, in the BNO055 convention (IMUPLUS: heading relative)."""
@@ -153,7 +181,11 @@ class ImuSample:
 
 @runtime_checkable
 class Imu(Protocol):
-    """A source of IMU samples (serial reader, simulated IMU, replayed log)."""
+    """A source of IMU samples (serial reader, simulated IMU, replayed log).
+
+    read() returns the oldest sample, or None when none came within `timeout`; it raises ImuLinkLost when the
+    link is gone for good and ImuClosed after close(). samples() yields until close(). Every failure is an
+    ImuError subclass."""
 
     def read(self, timeout: float | None = None) -> ImuSample | None: ...
 
@@ -165,7 +197,9 @@ class Imu(Protocol):
 # ---- clock -------------------------------------------------------------------------------------------------
 @runtime_checkable
 class Clock(Protocol):
-    """Time as the controller sees it: wall time on the robot, simulation time in the twin."""
+    """Time as the controller sees it: wall time on the robot, simulation time in the twin
+    (implementations: twin.robot.clock.WallClock, SimClock). now() in seconds; sleep_until(t) returns once
+    now() >= t (at once if t has passed)."""
 
     def now(self) -> float: ...
 

@@ -112,7 +112,7 @@ class ServoConfig:
     lookahead_time: float = 0.1
     gain: float = 300.0
     period: float = CB3_PERIOD
-    speed_caps: tuple[float, ...] = UR10_JOINT_SPEED_MAX
+    speed_caps: tuple[float, ...] = UR10.qd_max
     accel_max: float = SERVO_ACCEL_MAX
 
     def __post_init__(self):

@@ -3,9 +3,12 @@
 A backend (bridge.pybullet_backend.PyBulletRobot, bridge.rtde.backend.RtdeRobot) implements
 
     period                 control period, s
+    clock                  the robot's time (twin.robot.clock: wall time live, simulation time on the twin)
     sync() -> RobotState   block one period, return the state (raise a RobotError when the robot cannot move)
-    servo_j(q, ...)        the joint target for the coming period (through the safety filter)
-    stop(), close()
+    servo_j(q, *, lookahead_time=None, gain=None)
+                           the joint target for the coming period (through the safety filter); None keeps
+                           the backend's current lookahead_time / gain (twin.robot.interfaces.Robot)
+    stop(), close()        after close(), `check_open` makes every other call raise RobotClosed
 
 and optionally `check_target(q)` (static safety checks of a move's goal before the move starts) and
 `joint_speed_caps` (per-joint caps, rad/s, that a move's profile must respect).
@@ -28,7 +31,7 @@ from typing import Any, Sequence
 import numpy as np
 
 from twin.model import ur10
-from twin.robot.interfaces import RobotError, RobotState, RobotTimeout, SafetyViolation
+from twin.robot.interfaces import Clock, RobotClosed, RobotError, RobotState, RobotTimeout, SafetyViolation
 from twin.robot.trajectory import JointTrajectory, LineTrajectory, joint_path_for_line, positive_number
 
 
@@ -40,6 +43,8 @@ class StreamingRobot(abc.ABC):
     """Base class: subclasses supply the streaming primitives, this class the blocking moves."""
 
     period: float
+    #: the robot's time (set by the backend)
+    clock: Clock
     #: per-joint speed caps the move profiles respect, rad/s (backends set it from their safety config; if one
     #: gives none, the UR10's joint speed maxima, twin.model.ur10.UR10.qd_max)
     joint_speed_caps: tuple[float, ...] = ur10.UR10.qd_max
@@ -55,13 +60,16 @@ class StreamingRobot(abc.ABC):
     plan_speed_margin: float = 0.98
 
     _kinematics: Any = None
+    _closed: bool = False
 
     # ---- streaming primitives (the backend's) -------------------------------------------------------------
     @abc.abstractmethod
     def sync(self) -> RobotState: ...
 
     @abc.abstractmethod
-    def servo_j(self, q: Sequence[float], *, lookahead_time: float = 0.1, gain: float = 300.0) -> None: ...
+    def servo_j(
+        self, q: Sequence[float], *, lookahead_time: float | None = None, gain: float | None = None
+    ) -> None: ...
 
     @abc.abstractmethod
     def stop(self) -> None: ...
@@ -71,6 +79,15 @@ class StreamingRobot(abc.ABC):
 
     def check_target(self, q: Sequence[float]) -> None:
         """Static checks of a goal (joint limits, workspace); the backends route this to their safety filter."""
+
+    @property
+    def closed(self) -> bool:
+        return self._closed
+
+    def check_open(self, what: str) -> None:
+        """RobotClosed (a RobotError) once the robot is closed: `what` names the call refused."""
+        if self._closed:
+            raise RobotClosed(f"{what}: the robot is closed")
 
     # ---- kinematics ---------------------------------------------------------------------------------------
     @property
@@ -154,6 +171,7 @@ class StreamingRobot(abc.ABC):
 
         Every joint is also kept under `joint_speed_caps`. Returns the state once the arm has settled.
         """
+        self.check_open("move_j")
         speed = positive_number("speed", speed)
         accel = positive_number("accel", accel)
         goal = np.asarray(q, dtype=float).reshape(-1)
@@ -230,6 +248,7 @@ class StreamingRobot(abc.ABC):
         timeout: float | None = None,
     ) -> RobotState:
         """Move the TCP on a straight line to pose (x, y, z, rx, ry, rz) in the base frame, speed m/s, accel m/s^2."""
+        self.check_open("move_l")
         p = np.asarray(pose, dtype=float).reshape(-1)
         if p.shape != (6,) or not np.all(np.isfinite(p)):
             raise ValueError(f"pose must be 6 finite numbers (x, y, z, rx, ry, rz), got {list(pose)!r}")

@@ -15,9 +15,10 @@ import numpy as np
 import pytest
 
 from bridge.rtde import script as rs
-from bridge.rtde.backend import RtdeRobot, period_for_version
+from bridge.rtde.backend import ControllerRefused, RtdeRobot, period_for_version
 from bridge.safety import NotArmed, SafetyConfig
-from twin.robot.interfaces import LinkLost, NotRunning, ProtectiveStop, Robot, RuntimeState, SafetyViolation
+from twin.robot.interfaces import LinkLost, NotRunning, ProtectiveStop, Robot, RobotError, RuntimeState, SafetyViolation
+from robot_contract import check_robot_contract
 
 Q0 = (0.0, -1.2, 1.5, -1.9, -1.5708, 0.0)
 GOAL = (0.3, -1.1, 1.4, -1.8, -1.5708, 0.2)
@@ -291,6 +292,36 @@ def test_host_watchdog_stops_the_arm(emu):
             r.servo_j(st.target_q)
         r.servo_j(st.target_q)  # then it takes commands again
         assert r.sync().can_move
+
+
+def test_the_robot_contract(emu):
+    """Each documented failure raises its RobotError subclass (tests/robot_contract.py, shared with the twin's
+    PyBulletRobot): safety violation, move timeout, host watchdog trip, protective stop (the emulator's), link
+    lost (the emulator child killed), closed. The host watchdog at 0.2 s and the program's STALE fault pushed
+    out to 480 ms (60 periods), so that the host's watchdog is what stops a silent stream here, and late
+    packages on this loaded machine neither trip it nor look like a dead link (stall window 50 periods)."""
+
+    class Faults:
+        def protective_stop(self):
+            emu.ask("pstop")
+
+        def cut_link(self):
+            emu.kill()
+
+    r = emu.robot(relaxed=False, stall_periods=50.0, safety=SafetyConfig(watchdog_timeout=0.2),
+                  script_config=rs.ServoScriptConfig.for_period(0.008, watchdog_hz=2.0, stale_limit=60, max_step=0.2))
+    try:
+        check_robot_contract(r, Faults())
+    finally:
+        r.close()
+
+
+def test_controller_refusal_is_a_robot_error(emu, monkeypatch):
+    """A controller that refuses the set-up (here: a recipe) raises ControllerRefused, a RobotError."""
+    monkeypatch.setattr("bridge.rtde.backend.OUTPUT_FIELDS", ("timestamp", "no_such_field"))
+    with pytest.raises(ControllerRefused, match="no_such_field") as e:
+        emu.robot()
+    assert isinstance(e.value, RobotError)
 
 
 def test_controller_watchdog_stops_the_arm_when_host_goes_silent(emu):
