@@ -5,7 +5,8 @@ time.monotonic() on arrival, frames lines (bridge.imu_protocol.Framer: checksum,
 tracks sequence gaps and the device-to-host clock offset, and queues good samples for `read()` / `samples()`.
 A corrupt line is counted and skipped; it never raises to the caller. A port that fails (unplugged USB, closed
 TCP server, EIO on a pty) is closed and reopened with bounded exponential backoff; after `max_reopen_attempts`
-consecutive failures the reader gives up and `read()` raises `ImuLinkLost`.
+consecutive failures the reader gives up and `read()` raises `ImuLinkLost`; after close() it raises `ImuClosed`
+(both twin.robot.interfaces.ImuError, the IMU's own error hierarchy; ImuLinkLost is also importable from here).
 
 With `wait_banner=True` every (re)open waits up to `banner_timeout` for the boot banner (a line starting
 '# RWIMU') before accepting samples (the Mega resets when the port opens and prints its banner after the
@@ -35,11 +36,7 @@ import serial
 
 from bridge.imu_protocol import (BANNER_PREFIX, BAUD, MAX_LINE, ClockOffsetEstimator, DriftClockEstimator, Framer,
                                  SequenceTracker)
-from twin.robot.interfaces import ImuSample
-
-
-class ImuLinkLost(RuntimeError):
-    """The port could not be reopened within the retry budget (or the reader was closed)."""
+from twin.robot.interfaces import ImuClosed, ImuError, ImuLinkLost, ImuSample  # noqa: F401 (ImuError re-exported)
 
 
 @dataclass(frozen=True)
@@ -277,17 +274,20 @@ class SerialImu:
     def read(self, timeout: float | None = None) -> ImuSample | None:
         """The oldest queued sample, waiting up to `timeout` s (None: config.read_timeout); None on timeout.
 
-        Raises ImuLinkLost once the port is gone for good (retries exhausted, or reopen disabled)."""
+        Raises ImuLinkLost once the port is gone for good (retries exhausted, or reopen disabled), ImuClosed
+        after close() (also to a read waiting when close() is called)."""
         wait = self.config.read_timeout if timeout is None else timeout
         if not (isinstance(wait, (int, float)) and math.isfinite(wait) and wait >= 0):
             raise ValueError(f"timeout must be a non-negative number of seconds, got {timeout!r}")
         deadline = time.monotonic() + wait
         with self._cond:
+            if self._stop.is_set():
+                raise ImuClosed(f"IMU {self.config.url!r} is closed")
             while not self._queue:
                 if self._gave_up:
                     raise ImuLinkLost(f"IMU link {self.config.url!r} lost: {self._last_error}")
                 if self._stop.is_set():
-                    return None
+                    raise ImuClosed(f"IMU {self.config.url!r} is closed")
                 left = deadline - time.monotonic()
                 if left <= 0:
                     return None
@@ -298,7 +298,10 @@ class SerialImu:
     def samples(self) -> Iterator[ImuSample]:
         """Yields samples until close() (each wait bounded by config.read_timeout)."""
         while not self._stop.is_set():
-            s = self.read()
+            try:
+                s = self.read()
+            except ImuClosed:
+                return
             if s is not None:
                 yield s
 
@@ -350,4 +353,4 @@ class SerialImu:
         self.close()
 
 
-__all__ = ["ImuLinkLost", "SerialImu", "SerialImuConfig", "SerialImuStats"]
+__all__ = ["ImuClosed", "ImuError", "ImuLinkLost", "SerialImu", "SerialImuConfig", "SerialImuStats"]

@@ -13,6 +13,7 @@ import pytest
 
 from bridge import imu_protocol as P
 from bridge.serial_imu import ImuLinkLost, SerialImu, SerialImuConfig
+from twin.robot import interfaces
 from twin.robot.interfaces import Imu, ImuSample
 from imu_helpers import collect, wait_for
 
@@ -184,6 +185,34 @@ def test_gives_up_after_the_retry_budget():
         assert st.gave_up and st.open_failures == 3 and not st.connected
     finally:
         imu.close()
+
+
+def test_failures_are_typed_imu_errors():
+    """ImuLinkLost and ImuClosed are twin.robot.interfaces.ImuError subclasses (the IMU's own hierarchy, not
+    RobotErrors); bridge.serial_imu.ImuLinkLost is the same class. After close() read() raises ImuClosed, also
+    to a read already waiting, and samples() ends."""
+    assert ImuLinkLost is interfaces.ImuLinkLost
+    assert issubclass(ImuLinkLost, interfaces.ImuError) and issubclass(interfaces.ImuClosed, interfaces.ImuError)
+    assert not issubclass(interfaces.ImuError, interfaces.RobotError)
+    imu = SerialImu("loop://")
+    got = []
+    waiter = threading.Thread(target=lambda: got.append(_raised(imu.read, 5.0)))
+    waiter.start()
+    time.sleep(0.1)
+    imu.close()
+    waiter.join(5.0)
+    assert got and isinstance(got[0], interfaces.ImuClosed)
+    with pytest.raises(interfaces.ImuClosed, match="closed"):
+        imu.read(0.0)
+    assert list(imu.samples()) == []
+
+
+def _raised(fn, *args):
+    try:
+        fn(*args)
+    except BaseException as exc:  # noqa: BLE001 - returned for the test to judge
+        return exc
+    return None
 
 
 def test_open_failure_raises_and_bad_settings_are_refused():

@@ -6,6 +6,7 @@ import math
 import numpy as np
 import pytest
 
+from twin.robot.interfaces import ImuClosed
 from twin.sim.imu import (DATASHEET_GYRO_NOISE_DENSITY, SimImu, SimImuConfig, heading, matrix_to_quat, quat_to_matrix,
                           rot_y, rot_z, sensor_point_motion)
 
@@ -460,8 +461,11 @@ def test_deliver_and_update_rows_check_their_input():
         imu.update_rows(0.01, np.eye(3).tolist(), [0.0, float("nan"), 0.0], [0.0, 0.0, 0.0])
     assert imu.next_delivery_time == math.inf or imu.next_delivery_time > 0.0
     imu.close()
-    with pytest.raises(ValueError, match="closed"):
+    with pytest.raises(ImuClosed, match="closed"):
         imu.deliver(1.0)
+    with pytest.raises(ImuClosed, match="closed"):
+        imu.read()
+    assert list(imu.samples()) == []
 
 
 @pytest.mark.parametrize("dt", [0.001, 0.002])

@@ -80,7 +80,7 @@ from typing import Iterator, Sequence
 import numpy as np
 
 from twin.config import finite_tuple
-from twin.robot.interfaces import ImuSample
+from twin.robot.interfaces import ImuClosed, ImuSample
 from twin.model.kinematics import rot_y, rot_z
 
 STANDARD_GRAVITY = 9.80665
@@ -526,7 +526,7 @@ class SimImu:
     def update(self, t: float, R_world_body, omega_world, accel_world_at_sensor) -> list[ImuSample]:
         """Advance to physics time `t` with the body's state; returns the samples delivered by time t."""
         if self._closed:
-            raise ValueError("SimImu is closed")
+            raise ImuClosed("SimImu is closed")
         if not math.isfinite(t):
             raise ValueError(f"t must be finite, got {t!r}")
         if self._last_t is not None and t < self._last_t:
@@ -545,7 +545,7 @@ class SimImu:
         steps): R_world_body as 3 rows of 3 floats, omega_world and accel_world_at_sensor as 3 floats each.
         Same result as `update` for the same numbers; checks the time order and finiteness, not the shapes."""
         if self._closed:
-            raise ValueError("SimImu is closed")
+            raise ImuClosed("SimImu is closed")
         if self._last_t is not None and t < self._last_t:
             raise ValueError(f"t must not go backwards ({t} after {self._last_t})")
         (a0, a1, a2), (b0, b1, b2), (c0, c1, c2) = r_rows
@@ -566,7 +566,7 @@ class SimImu:
         A poll is taken at the first update at or after its poll time, so with updates at most `latency`
         apart every sample is taken before its t_host and delivered exactly when it is due."""
         if self._closed:
-            raise ValueError("SimImu is closed")
+            raise ImuClosed("SimImu is closed")
         if self._last_t is not None and t < self._last_t:
             raise ValueError(f"t must not go backwards ({t} after {self._last_t})")
         return self._deliver(t)
@@ -654,6 +654,10 @@ class SimImu:
 
     # -- twin.robot.interfaces.Imu
     def read(self, timeout: float | None = None) -> ImuSample | None:
+        """The oldest delivered sample, or None (never waits: time moves only with update()); ImuClosed after
+        close()."""
+        if self._closed:
+            raise ImuClosed("SimImu is closed")
         return self._ready.popleft() if self._ready else None
 
     def samples(self) -> Iterator[ImuSample]:
