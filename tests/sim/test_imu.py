@@ -179,7 +179,7 @@ def test_read_and_samples_follow_the_imu_protocol():
     rest = list(imu.samples())
     assert [first, *rest] == delivered
     imu.close()
-    with pytest.raises(ValueError):
+    with pytest.raises(ImuClosed):
         imu.update(1.0, np.eye(3), np.zeros(3), np.zeros(3))
 
 
