@@ -25,13 +25,7 @@ ROOT = Path(__file__).resolve().parents[1]
 SCANNED = ("twin", "bridge", "scripts")
 SOURCE = "twin/model/ur10.py"
 #: files not scanned, each with the reason
-EXCLUDED = {
-    SOURCE: "the one source",
-    # Pending (issue 8, part 4): bridge/rtde/emulator.py carries its own UR10 DH table (UR10_DH, for its DH +
-    # damped-least-squares fallback). It is being split into parts by another engineer, who makes it read
-    # twin.model.ur10; remove this exclusion with that change.
-    "bridge/rtde/emulator.py": "pending split (issue 8 part 4): its UR10_DH table goes with it",
-}
+EXCLUDED = {SOURCE: "the one source"}
 #: a line carrying this marker is not scanned (a number that equals a UR10 parameter by coincidence)
 MARKER = "not-a-ur10-parameter"
 #: names an expression may use and still count as a constant (folded): angles in radians

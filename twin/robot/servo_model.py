@@ -60,9 +60,6 @@ from twin.robot.interfaces import CB3_PERIOD
 #: servoj parameter ranges the controller accepts (URScript manual)
 LOOKAHEAD_RANGE = (0.03, 0.2)  # s
 GAIN_RANGE = (100.0, 2000.0)
-#: UR10 joint speed maxima, rad/s, base..wrist3: the servo's speed caps by default. The one source is
-#: twin.model.ur10.UR10.qd_max; this name is kept because bridge.rtde.emulator imports it from here.
-UR10_JOINT_SPEED_MAX = UR10.qd_max
 #: joint acceleration cap of the modelled servoj, rad/s^2 (an assumption: see the module docstring)
 SERVO_ACCEL_MAX = 40.0
 #: rad: "at the target" (rounding), where the speed towards the target must come to zero from both sides
@@ -112,7 +109,7 @@ class ServoConfig:
     lookahead_time: float = 0.1
     gain: float = 300.0
     period: float = CB3_PERIOD
-    speed_caps: tuple[float, ...] = UR10.qd_max
+    speed_caps: tuple[float, ...] = UR10.qd_max  # the UR10's joint speed maxima, rad/s
     accel_max: float = SERVO_ACCEL_MAX
 
     def __post_init__(self):
@@ -266,7 +263,6 @@ __all__ = [
     "GAIN_RANGE",
     "LOOKAHEAD_RANGE",
     "SERVO_ACCEL_MAX",
-    "UR10_JOINT_SPEED_MAX",
     "ServoConfig",
     "ServoJ",
     "check_servo_parameters",
