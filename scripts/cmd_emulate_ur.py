@@ -6,11 +6,16 @@ it as against a controller; ur_rtde's RTDEControlInterface script is understood 
 """
 from __future__ import annotations
 
+import errno
 import ipaddress
 import math
-import os
+import socket
 import sys
 import time
+
+from scripts import validate as v
+from scripts.cli import UsageError
+from scripts.ready import announce, stop_on_sigterm, withdraw
 
 NAME = "emulate-ur"
 HELP = "emulate a UR10 controller (RTDE 30004, dashboard 29999, script 30003) backed by the PyBullet arm or twin"
@@ -24,21 +29,27 @@ def add_arguments(p) -> None:
     p.add_argument("--rate", type=int, choices=(125, 500), default=None,
                    help="controller rate, Hz (default: 500 for controller version >= 5, else 125)")
     p.add_argument("--controller-version", default="5.11", help="reported controller version X.Y[.Z.B] (default 5.11)")
-    p.add_argument("--rtde-port", type=int, default=30004)
-    p.add_argument("--dashboard-port", type=int, default=29999)
-    p.add_argument("--script-port", type=int, default=30003)
-    p.add_argument("--q0-deg", type=float, nargs=6, default=None, metavar="Q",
-                   help="initial joint angles of the bare arm, degrees (default: 0 -90 90 -90 -90 0; "
-                        "not with --scene, where the joints hold the object at rest)")
+    p.add_argument("--rtde-port", type=v.port(allow_zero=True), default=30004, help="RTDE port (0: any free one)")
+    p.add_argument("--dashboard-port", type=v.port(allow_zero=True), default=29999,
+                   help="dashboard port (0: any free one)")
+    p.add_argument("--script-port", type=v.port(allow_zero=True), default=30003,
+                   help="script (secondary client) port (0: any free one)")
+    p.add_argument("--q0-deg", type=v.angle_deg(-360.0, 360.0, why="the UR10's joint limits are +-360 deg"), nargs=6,
+                   default=None, metavar="Q",
+                   help="initial joint angles of the bare arm, degrees, each within the UR10's +-360 deg "
+                        "(default: 0 -90 90 -90 -90 0; not with --scene, where the joints hold the object at rest)")
     p.add_argument("--scene", action="store_true",
                    help="back the emulator with the full twin (twin.sim.scene.Scene: arm + caged object at rest)")
-    p.add_argument("--scene-config", default=None, metavar="TOML",
+    p.add_argument("--scene-config", default=None, metavar="TOML", type=v.in_file("scene config"),
                    help="scene settings file (twin.sim.scene_config; default: the built-in defaults); with --scene")
     p.add_argument("--apex-height", type=float, default=None, metavar="M",
                    help=f"apex height above the floor at the rest pose, m (default {DEFAULT_APEX_HEIGHT}); with --scene")
     p.add_argument("--gui", action="store_true", help="open the PyBullet window (needs --scene and a display)")
     p.add_argument("--seconds", type=float, default=None, help="stop after this long (default: until Ctrl-C)")
     p.add_argument("--status-every", type=float, default=5.0, help="print a status line every N s (0: never)")
+    p.add_argument("--ready-file", default=None, metavar="PATH", type=v.out_file(),
+                   help="once listening, write PATH (atomically) with the ports as JSON; removed on exit "
+                        "(`rockwalk wait-ready PATH` waits for it). A 'ready:' line is printed on stdout either way")
 
 
 class _SceneStatusArm:
@@ -78,7 +89,9 @@ def _check_args(args) -> None:
     except ValueError:
         raise ValueError(f"--host must be an IP address, got {args.host!r}") from None
     if not addr.is_loopback:
-        print(f"warning: binding a non-loopback address {args.host}: the emulator is reachable from the network")
+        _check_bindable(args.host)
+        print(f"warning: binding a non-loopback address {args.host}: the emulator is reachable from the network",
+              file=sys.stderr, flush=True)
     for name in ("rtde_port", "dashboard_port", "script_port"):
         v = getattr(args, name)
         if not 0 < v < 65536:
@@ -100,8 +113,33 @@ def _check_args(args) -> None:
             raise ValueError("--gui needs --scene (the bare arm, Ur10Arm.standalone, runs headless only)")
         if args.q0_deg is not None and not all(math.isfinite(v) for v in args.q0_deg):
             raise ValueError(f"--q0-deg must be 6 finite angles, got {args.q0_deg}")
-    if args.gui and sys.platform.startswith("linux") and not (os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY")):
-        raise ValueError("--gui needs a display (DISPLAY is not set)")
+    if args.gui:
+        v.check_display("--gui")
+
+
+def _check_bindable(host: str) -> None:
+    """A non-loopback --host must be an address of this machine (before anything else is started)."""
+    sock = socket.socket(socket.AF_INET6 if ":" in host else socket.AF_INET, socket.SOCK_STREAM)
+    try:
+        sock.bind((host, 0))
+    except OSError as exc:
+        raise UsageError("--host", f"cannot bind {host}: {exc.strerror} (give an address of this machine, "
+                                   "e.g. 127.0.0.1)") from None
+    finally:
+        sock.close()
+
+
+_PORT_FLAGS = {"rtde": "--rtde-port", "dashboard": "--dashboard-port", "script": "--script-port"}
+
+
+def _bind_error(exc: OSError, args) -> UsageError:
+    """The emulator's "NAME: cannot bind HOST:PORT: why" as the flag to change."""
+    text = exc.strerror or str(exc)
+    name = text.split(":", 1)[0]
+    flag = "--host" if exc.errno == errno.EADDRNOTAVAIL else _PORT_FLAGS.get(name, "--host")
+    hint = {errno.EADDRINUSE: "; another server (an emulator still running?) holds it: stop it or pick another port",
+            errno.EACCES: "; ports below 1024 need privileges: pick another port"}.get(exc.errno, "")
+    return UsageError(flag, f"{text}{hint}")
 
 
 def _build_scene(args):
@@ -148,6 +186,11 @@ def run(args) -> int:
         emu = UrEmulator(arm, host=args.host, rtde_port=args.rtde_port, dashboard_port=args.dashboard_port,
                          script_port=args.script_port, frequency=args.rate, controller_version=version,
                          protocols=[RockwalkScriptProtocol])
+    except OSError as exc:
+        closer()
+        if exc.errno in (errno.EADDRINUSE, errno.EADDRNOTAVAIL, errno.EACCES):
+            raise _bind_error(exc, args) from None
+        raise
     except BaseException:
         closer()
         raise
@@ -158,21 +201,30 @@ def run(args) -> int:
     print(f"  RTDE      {args.host}:{emu.ports['rtde']}")
     print(f"  dashboard {args.host}:{emu.ports['dashboard']}")
     print(f"  script    {args.host}:{emu.ports['script']}")
+    announce("emulate-ur", args.host, {"rtde": emu.ports["rtde"], "dashboard": emu.ports["dashboard"],
+                                       "script": emu.ports["script"]}, args.ready_file)
     print("Ctrl-C to stop", flush=True)
     t0 = time.monotonic()
     last = t0
     try:
-        while args.seconds is None or time.monotonic() - t0 < args.seconds:
-            time.sleep(0.1)
-            if args.status_every and time.monotonic() - last >= args.status_every:
-                last = time.monotonic()
-                q = " ".join(f"{math.degrees(x):7.2f}" for x in emu.actual_q)
-                obj = f" phi_deg={math.degrees(arm.phi):6.2f}" if scene is not None else ""
-                print(f"t={arm.time:8.2f}s clients={emu.clients} sent={emu.packages_sent} "
-                      f"overruns={emu.overruns} runtime_state={emu.runtime_state} q_deg=[{q}]{obj}", flush=True)
+        with stop_on_sigterm():
+            _serve(args, emu, arm, scene, t0, last)
     except KeyboardInterrupt:
         print("stopping", flush=True)
     finally:
+        withdraw(args.ready_file)
         emu.close()
         closer()
     return 0
+
+
+def _serve(args, emu, arm, scene, t0, last) -> None:
+    """Until --seconds (or Ctrl-C / SIGTERM), with a status line every --status-every s."""
+    while args.seconds is None or time.monotonic() - t0 < args.seconds:
+        time.sleep(0.1)
+        if args.status_every and time.monotonic() - last >= args.status_every:
+            last = time.monotonic()
+            q = " ".join(f"{math.degrees(x):7.2f}" for x in emu.actual_q)
+            obj = f" phi_deg={math.degrees(arm.phi):6.2f}" if scene is not None else ""
+            print(f"t={arm.time:8.2f}s clients={emu.clients} sent={emu.packages_sent} "
+                  f"overruns={emu.overruns} runtime_state={emu.runtime_state} q_deg=[{q}]{obj}", flush=True)

@@ -13,41 +13,60 @@ import argparse
 import json
 import math
 
+from scripts import validate as v
+from scripts.cli import UsageError
+
 NAME = "period"
 HELP = "free-rocking period of the PyBullet twin with the apex held still (vs. the planar and 3D models)"
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--tilt-deg", type=float, required=True,
+    parser.add_argument("--tilt-deg", type=v.angle_deg(5.0, 85.0, why="the dihedral angle at rest; outside 5..85 deg "
+                                                                      "the hold or the floor contact degenerates"),
+                        required=True,
                         help="dihedral angle at equilibrium, deg (apex height hee = AB cos(tilt)); 5..85")
-    parser.add_argument("--ab", type=float, default=1.35, help="grip point A: distance from B along the rod, m")
-    parser.add_argument("--amplitude-deg", type=float, default=3.0, help="release amplitude of phi, deg (0.2..20)")
-    parser.add_argument("--damping", type=float, default=None,
-                        help="damper c about the apex-contact axis, N m s/rad (default: the scene's calibrated "
-                             "value; 0 = loss-free)")
+    parser.add_argument("--ab", type=v.number(0.0, lo_open=True, unit="m"), default=1.35,
+                        help="grip point A: distance from B along the rod, m (> 0, at most the rod length)")
+    parser.add_argument("--amplitude-deg", type=v.angle_deg(0.2, 20.0, why="a small free swing: below 0.2 deg the "
+                                                                           "IMU noise hides it, above 20 deg it is "
+                                                                           "no longer small"),
+                        default=3.0, help="release amplitude of phi, deg (0.2..20)")
+    parser.add_argument("--damping", type=v.number(0.0, unit="N m s/rad", why="a damper only removes energy"),
+                        default=None,
+                        help="damper c about the apex-contact axis, N m s/rad, >= 0 (default: the scene's calibrated "
+                             "value; 0 = loss-free; too much and the swing dies out before 3 cycles)")
     holder = parser.add_mutually_exclusive_group()
     holder.add_argument("--cage", dest="holder", action="store_const", const="cage",
                         help="hold the rod in the caging plate (default)")
     holder.add_argument("--pivot", dest="holder", action="store_const", const="pivot",
                         help="ideal ball joint between tool and A")
     parser.set_defaults(holder="cage")
-    parser.add_argument("--cycles", type=int, default=4, help="full cycles to measure (>= 3)")
+    parser.add_argument("--cycles", type=v.count(3, 50), default=4, help="full cycles to measure, 3..50 (default 4)")
     parser.add_argument("--preset", default="cad_1p04kg", help="object preset (twin/presets)")
-    parser.add_argument("--seed", type=int, default=0, help="simulated IMU seed")
+    parser.add_argument("--seed", type=v.count(0), default=0, help="simulated IMU seed, >= 0")
     parser.add_argument("--ideal-imu", action="store_true",
                         help="an ideal simulated IMU (no filter lag, fusion error or noise: SimImuConfig.ideal)")
     parser.add_argument("--json", action="store_true", help="print one JSON object")
-    parser.add_argument("--gui", action="store_true", help="show the PyBullet GUI")
+    parser.add_argument("--gui", action="store_true", help="show the PyBullet GUI (needs a display)")
 
 
 def run(args) -> int:
+    from twin.errors import MeasurementError
     from twin.experiments.free_rocking import measure_period
+    from twin.model.geometry import load_preset
 
-    if args.damping is not None and not (math.isfinite(args.damping) and args.damping >= 0):
-        raise ValueError(f"--damping must be >= 0 N m s/rad, got {args.damping!r}")
-    res = measure_period(math.radians(args.tilt_deg), ab=args.ab, amplitude=math.radians(args.amplitude_deg),
-                         damping=args.damping, holder=args.holder, cycles=args.cycles, preset=args.preset,
-                         seed=args.seed, gui=args.gui, ideal_imu=args.ideal_imu)
+    if args.gui:
+        v.check_display("--gui")
+    try:
+        load_preset(args.preset).geometry.check_ab(args.ab)
+    except ValueError as exc:
+        raise UsageError("--preset" if "preset" in str(exc) else "--ab", str(exc)) from None
+    try:
+        res = measure_period(math.radians(args.tilt_deg), ab=args.ab, amplitude=math.radians(args.amplitude_deg),
+                             damping=args.damping, holder=args.holder, cycles=args.cycles, preset=args.preset,
+                             seed=args.seed, gui=args.gui, ideal_imu=args.ideal_imu)
+    except MeasurementError as exc:
+        raise UsageError("--damping", str(exc)) from None
     if args.json:
         print(json.dumps(res))
     else:

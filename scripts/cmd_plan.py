@@ -4,28 +4,50 @@ from __future__ import annotations
 import json
 import math
 
+from scripts import validate as v
+from scripts.cli import UsageError
+
 NAME = "plan"
 HELP = "plan a rock-and-walk gait with the exact kinematics (ICRA relocation rule); JSON and Fig. 3/10 plots"
 
 
 def add_arguments(p) -> None:
-    p.add_argument("--ab", type=float, required=True, help="distance from B to the caged apex A along the rod, m")
-    p.add_argument("--hee", type=float, required=True, help="apex (end-effector) height above the floor, m")
-    p.add_argument("--rock-deg", type=float, required=True, help="rocking angle phi0 = arc BX, deg")
-    p.add_argument("--steps", type=int, default=None, help="number of steps (not with --goal)")
-    p.add_argument("--heading-deg", type=float, default=90.0, help="direction of travel from +x, deg (default 90)")
-    p.add_argument("--turn-deg", type=float, default=0.0, help="heading change per step pair, deg")
-    p.add_argument("--start", type=float, nargs=2, default=(0.0, 0.0), metavar=("X", "Y"),
+    p.add_argument("--ab", type=v.number(0.0, lo_open=True, unit="m"), required=True,
+                   help="distance from B to the caged apex A along the rod, m (> 0, at most the rod length)")
+    p.add_argument("--hee", type=v.number(0.0, lo_open=True, unit="m"), required=True,
+                   help="apex (end-effector) height above the floor, m (> 0 and below --ab: the rod cannot reach higher)")
+    p.add_argument("--rock-deg", type=v.angle_deg(0.0, 180.0, lo_open=True, hi_open=True,
+                                                  why="arc BX / R: at 180 deg the contact reaches C, the rim point "
+                                                      "opposite B"),
+                   required=True,
+                   help="rocking angle phi0 = arc BX / R, deg: in (0, 180) and below the leaf's limit for this AB and "
+                        "hee (the contact reaches C, the rim point opposite B, or the leaf turns singular)")
+    p.add_argument("--steps", type=v.count(1, 100000), default=None, help="number of steps, >= 1 (not with --goal)")
+    p.add_argument("--heading-deg", type=v.heading_deg(), default=90.0,
+                   help="lean of the first step pair (contact -> A' direction) from +x, deg, within +-360 (normalised "
+                        "into (-180, 180]); walking straight it is the direction of travel (default 90)")
+    p.add_argument("--turn-deg", type=v.angle_deg(-180.0, 180.0, lo_open=True, hi_open=True,
+                                                  why="a larger turn is a smaller one the other way"),
+                   default=0.0,
+                   help="heading change per step pair, deg, in (-180, 180): the relocation ending each pair pivots "
+                        "the object about its contact by it, so A' also jogs sideways (the plan prints by how much)")
+    p.add_argument("--start", type=v.number(unit="m"), nargs=2, default=(0.0, 0.0), metavar=("X", "Y"),
                    help="A' before the first step, m")
-    p.add_argument("--goal", type=float, nargs=2, default=None, metavar=("X", "Y"),
+    p.add_argument("--goal", type=v.number(unit="m"), nargs=2, default=None, metavar=("X", "Y"),
                    help="plan towards this floor point instead of a step count, m")
-    p.add_argument("--base", type=float, nargs=2, default=(0.0, 0.0), metavar=("X", "Y"),
+    p.add_argument("--base", type=v.number(unit="m"), nargs=2, default=(0.0, 0.0), metavar=("X", "Y"),
                    help="robot base position for --goal's workspace check, m")
-    p.add_argument("--reach", type=float, default=None, help="workspace radius about --base at the apex height, m")
+    p.add_argument("--reach", type=v.number(0.0, lo_open=True, unit="m"), default=None,
+                   help="workspace radius about --base at the apex height, m (> 0)")
     p.add_argument("--preset", default="cad_1p04kg", help="object preset (name or TOML path) for the step duration")
-    p.add_argument("--tol", type=float, default=1e-12, help="absolute tolerance of the heading quadrature, rad")
+    p.add_argument("--tol", type=v.number(1e-14, 1e-3, unit="rad",
+                                          why="the heading quadrature's absolute tolerance: below 1e-14 rad double "
+                                              "precision cannot reach it, above 1e-3 rad the plan is not exact"),
+                   default=1e-12, help="absolute tolerance of the heading quadrature, rad, in [1e-14, 1e-3] "
+                                       "(default 1e-12)")
     p.add_argument("--json", action="store_true", help="print one JSON object")
-    p.add_argument("--plot", default=None, metavar="FILE.png", help="write Fig. 3 / Fig. 10 style plots")
+    p.add_argument("--plot", default=None, metavar="FILE.png", type=v.out_file(".png"),
+                   help="write Fig. 3 / Fig. 10 style plots (overwritten; the folder must exist)")
     p.add_argument("--no-coarse", action="store_true", help="skip the re-run of the authors' coarse pipeline")
 
 
@@ -35,24 +57,41 @@ def build(args):
     from twin.model.geometry import load_preset
     from twin.model.planner import GaitPlanner, GaitSpec
 
-    preset = load_preset(args.preset)
+    try:
+        preset = load_preset(args.preset)
+    except (ValueError, OSError) as exc:
+        raise UsageError("--preset", str(exc)) from None
+    try:
+        preset.geometry.check_ab(args.ab)
+    except ValueError as exc:
+        raise UsageError("--ab", str(exc)) from None
+    v.require(args.hee < args.ab, "--hee", f"{args.hee:g} m must be below --ab {args.ab:g} m (the apex cannot be "
+                                           "higher than its distance from B along the rod)")
     planner = GaitPlanner(preset.geometry)
+    kin = planner.kinematics(args.ab)
+    limit = math.degrees(kin.max_rocking_angle(args.hee))
+    v.require(args.rock_deg < limit, "--rock-deg",
+              f"{args.rock_deg:g} deg is at or past the limit {limit:.3f} deg for AB {args.ab:g} m, hee {args.hee:g} m "
+              "(the contact would pass C, the rim point opposite B, or the leaf turns singular)")
     rock = math.radians(args.rock_deg)
     goal_info = None
     if args.goal is not None:
         if args.steps is not None:
-            raise ValueError("give either --steps or --goal, not both")
+            raise UsageError("--steps/--goal", "give either --steps or --goal, not both")
         if args.reach is None:
-            raise ValueError("--goal needs --reach (the workspace radius about --base)")
-        gp = planner.plan_to_goal(ab=args.ab, hee=args.hee, rock=rock, start=args.start, goal=args.goal,
-                                  base_xy=args.base, reach=args.reach, turn_per_pair=math.radians(args.turn_deg),
-                                  tol=args.tol)
+            raise UsageError("--goal", "needs --reach (the workspace radius about --base)")
+        try:
+            gp = planner.plan_to_goal(ab=args.ab, hee=args.hee, rock=rock, start=args.start, goal=args.goal,
+                                      base_xy=args.base, reach=args.reach,
+                                      turn_per_pair=math.radians(args.turn_deg), tol=args.tol)
+        except ValueError as exc:
+            raise UsageError("--goal/--start/--reach", str(exc)) from None
         plan = gp.plan
         goal_info = {"goal": list(args.goal), "steps_fit": gp.steps_fit, "fits_workspace": gp.fits,
                      "miss_m": gp.miss}
     else:
         if args.steps is None:
-            raise ValueError("--steps is required (or --goal)")
+            raise UsageError("--steps", "is required (or --goal)")
         plan = planner.plan(GaitSpec(ab=args.ab, hee=args.hee, rock=rock, steps=args.steps,
                                      heading=math.radians(args.heading_deg), turn_per_pair=math.radians(args.turn_deg),
                                      start=tuple(args.start)), tol=args.tol)
@@ -78,15 +117,27 @@ def build(args):
         "step_duration_model": "3D rigid body, apex fixed, loss-free, released at rest",
         "quadrature_tol_rad": plan.tol,
         "sideways_swing_m": plan.sideways_swing,
+        "heading_deg": args.heading_deg,
+        "turn_per_pair_deg": args.turn_deg,
+        "turn_jog_m": plan.turn_jog,
+        "first_pair_direction_deg": math.degrees(plan.first_pair_direction) if n >= 2 else None,
+        "final_heading_deg": math.degrees(plan.final_heading),
+        "offset_from_start_line_m": plan.offset_from_start_line,
         "waypoints": [[float(v) for v in w] for w in plan.waypoints],
     }
     if goal_info:
         out.update(goal_info)
     if not args.no_coarse and args.turn_deg == 0.0:
-        c = coarse_displacement(planner.kinematics(args.ab), args.hee, rock, n)
-        out["coarse_pipeline_displacement_m"] = c.displacement
-        out["coarse_pipeline_sweep_deg"] = math.degrees(c.sweep)
-    return plan, planner.kinematics(args.ab), out
+        c = coarse_displacement(kin, args.hee, rock, n)
+        if c.completed:
+            out["coarse_pipeline_displacement_m"] = c.displacement
+            out["coarse_pipeline_sweep_deg"] = math.degrees(c.sweep)
+        else:  # its trace left the sampled grid before turning back: no figure, and say so
+            out["coarse_pipeline_displacement_m"] = None
+            out["coarse_pipeline_note"] = (f"the coarse pipeline's trace left its sampled grid after "
+                                           f"{c.euler_steps} Euler steps (release radius too close to the outer "
+                                           "circle): no figure")
+    return plan, kin, out
 
 
 def run(args) -> int:
@@ -104,9 +155,20 @@ def run(args) -> int:
         print(f"  annulus                {out['rho_inner_m']:.4f} .. {out['rho_outer_m']:.4f} m")
         print(f"  sweep per step         {out['sweep_deg']:.4f} deg")
         print(f"  displacement (exact)   {out['displacement_m']:.4f} m ({out['step_forward_m'] * 1000:.2f} mm/step)")
-        if "coarse_pipeline_displacement_m" in out:
+        if out.get("coarse_pipeline_displacement_m") is not None:
             print(f"  authors' coarse pipeline re-run: {out['coarse_pipeline_displacement_m']:.3f} m")
-        print(f"  sideways swing of A'   {out['sideways_swing_m']:.4f} m")
+        elif "coarse_pipeline_note" in out:
+            print(f"  authors' coarse pipeline re-run: none ({out['coarse_pipeline_note']})")
+        print(f"  sideways swing of A'   {out['sideways_swing_m']:.4f} m (zig-zag of the apex across each step "
+              f"pair's line)")
+        if args.turn_deg != 0.0:
+            print(f"  turn                   {args.turn_deg:g} deg per step pair, pivoting the object about its "
+                  f"contact G_end: A' jogs {1000 * out['turn_jog_m']:.1f} mm sideways at each turn")
+            if out["first_pair_direction_deg"] is not None:
+                print(f"    first pair A'_1 -> A'_3 heads {out['first_pair_direction_deg']:.2f} deg (lean "
+                      f"{args.heading_deg:g} deg + the jog); final lean {out['final_heading_deg']:.2f} deg")
+            print(f"    largest offset of A' from the start line {out['offset_from_start_line_m']:.4f} m "
+                  "(the path curves)")
         print(f"  step duration (3D)     {out['step_duration_s']:.4f} s -> {out['predicted_speed_cm_s']:.3f} cm/s")
         if "steps_fit" in out:
             print(f"  steps inside workspace {out['steps_fit']} of {out['steps']}; miss {out['miss_m']:.3f} m")

@@ -1,7 +1,8 @@
 """The architecture's import rules (docs/ARCHITECTURE.md), checked on the source and in a fresh interpreter.
 
 - model/, estimation/ and robot/ load no pybullet; model/ and estimation/ import nothing from sim/;
-- each twin subpackage imports only the parts it may (below; twin.config, the TOML loader, is shared by all);
+- each twin subpackage imports only the parts it may (below; twin.config, the TOML loader, and twin.errors, the
+  typed errors, are shared by all);
 - nothing in twin imports bridge or scripts; bridge/ and scripts/ use no private name of twin.
 Imports inside functions count too (the AST is walked, not just the module's top).
 """
@@ -15,7 +16,7 @@ import pytest
 ROOT = Path(__file__).resolve().parents[1]
 TWIN = ROOT / "twin"
 
-#: what each part of twin may import from twin (besides itself and twin.config)
+#: what each part of twin may import from twin (besides itself, twin.config and twin.errors)
 ALLOWED = {
     "model": set(),
     "robot": {"model"},
@@ -62,7 +63,7 @@ def _twin_part(module: str, names: list[str]) -> list[str]:
 
 
 def test_every_twin_module_belongs_to_a_known_part():
-    top_level = {"__init__", "config", "plotting"}
+    top_level = {"__init__", "config", "errors", "plotting"}
     for path in TWIN.glob("*.py"):
         assert path.stem in top_level, f"{path.name}: put it in one of the parts {sorted(ALLOWED)}"
     for d in TWIN.iterdir():
@@ -72,7 +73,7 @@ def test_every_twin_module_belongs_to_a_known_part():
 
 @pytest.mark.parametrize("part", sorted(ALLOWED))
 def test_each_part_imports_only_what_it_may(part):
-    allowed = ALLOWED[part] | {part, "config"}
+    allowed = ALLOWED[part] | {part, "config", "errors"}
     offenders = []
     for path in _modules(TWIN / part):
         for module, names, _ in _imports(path):
@@ -97,7 +98,7 @@ def test_twin_never_imports_bridge_or_scripts():
 
 def test_pure_parts_do_not_load_pybullet_in_a_fresh_interpreter():
     mods = [_module_name(p) for part in NO_PYBULLET for p in _modules(TWIN / part)]
-    mods += ["twin.sim.imu", "twin.sim.model_imu", "twin.sim.object_urdf", "twin.sim.dissipation", "twin.config"]
+    mods += ["twin.sim.imu", "twin.sim.model_imu", "twin.sim.object_urdf", "twin.sim.dissipation", "twin.config", "twin.errors"]
     code = ("import sys\n" + "".join(f"import {m}\n" for m in mods)
             + "bad = [m for m in ('pybullet', 'bridge', 'scripts') if m in sys.modules]\nprint(','.join(bad))\n")
     r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=ROOT, timeout=120)

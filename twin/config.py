@@ -42,10 +42,21 @@ def from_dict(cls: type[T], data: dict[str, Any], *, where: str = "") -> T:
     return cls(**kwargs)
 
 
+def read_toml(path: str | Path) -> dict[str, Any]:
+    """The tables of a TOML file. A file that does not parse is a ValueError naming the file (tomllib's own
+    message gives only the line and column); a missing file stays a FileNotFoundError (it names the file)."""
+    with open(path, "rb") as fh:
+        try:
+            return tomllib.load(fh)
+        except tomllib.TOMLDecodeError as exc:
+            raise ValueError(f"{path}: not a valid TOML file ({exc})") from None
+        except UnicodeDecodeError as exc:
+            raise ValueError(f"{path}: not a TOML text file ({exc.reason})") from None
+
+
 def load_toml(cls: type[T], path: str | Path, *, table: str | None = None) -> T:
     """Load dataclass `cls` from a TOML file (optionally from one table of it)."""
-    with open(path, "rb") as fh:
-        data = tomllib.load(fh)
+    data = read_toml(path)
     if table is not None:
         if table not in data:
             raise ValueError(f"{path}: no table [{table}]")

@@ -7,6 +7,7 @@ import numpy as np
 import pytest
 
 from twin.analysis import oscillation
+from twin.errors import MeasurementError
 
 
 def test_period_from_signal_on_a_known_sine():
@@ -16,7 +17,7 @@ def test_period_from_signal_on_a_known_sine():
     assert period == pytest.approx(2.345, rel=1e-4) and cycles >= 3
     ext = oscillation.extremes(0.05 * np.exp(-0.2 * t) * np.cos(2 * math.pi * t / 2.0))
     np.testing.assert_allclose(ext[2:5] / ext[1:4], math.exp(-0.2 * 1.0), rtol=2e-3)  # peaks after the first
-    with pytest.raises(RuntimeError, match="cycles"):
+    with pytest.raises(MeasurementError, match="cycles"):
         oscillation.period_from_signal(t[:300], x[:300])
 
 

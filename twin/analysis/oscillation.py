@@ -6,6 +6,8 @@ import math
 
 import numpy as np
 
+from twin.errors import MeasurementError
+
 
 def crossings(t: np.ndarray, x: np.ndarray, upward: bool = True) -> np.ndarray:
     """Interpolated times where x crosses 0 (upward or downward)."""
@@ -17,11 +19,13 @@ def crossings(t: np.ndarray, x: np.ndarray, upward: bool = True) -> np.ndarray:
 
 
 def period_from_signal(t, x, min_cycles: int = 3) -> tuple[float, int]:
-    """Mean period of an oscillation around 0 from its upward zero crossings: (period, cycles used)."""
+    """Mean period of an oscillation around 0 from its upward zero crossings: (period, cycles used).
+
+    Raises twin.errors.MeasurementError (a ValueError) when fewer than `min_cycles` full cycles are seen."""
     t, x = np.asarray(t, dtype=float), np.asarray(x, dtype=float)
     up = crossings(t, x, True)
     if len(up) < min_cycles + 1:
-        raise RuntimeError(f"only {max(len(up) - 1, 0)} full cycles observed (need {min_cycles})")
+        raise MeasurementError(f"only {max(len(up) - 1, 0)} full cycles observed (need {min_cycles})")
     return float((up[-1] - up[0]) / (len(up) - 1)), len(up) - 1
 
 

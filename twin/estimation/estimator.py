@@ -46,7 +46,7 @@ import numpy as np
 from filterpy.kalman import MerweScaledSigmaPoints, UnscentedKalmanFilter
 from scipy.linalg.lapack import dposv, dpotrf
 
-from twin.config import load_toml
+from twin.config import load_toml, read_toml
 from twin.model.dynamics import RockingModel
 from twin.model.geometry import load_preset
 from twin.robot.interfaces import ImuSample
@@ -112,10 +112,7 @@ class EstimatorConfig:
 
 
 def load_estimator_config(path: str | Path) -> EstimatorConfig:
-    import tomllib
-
-    with open(path, "rb") as fh:
-        data = tomllib.load(fh)
+    data = read_toml(path)
     return load_toml(EstimatorConfig, path, table="estimator" if "estimator" in data else None)
 
 

@@ -34,7 +34,7 @@ from typing import Sequence
 
 import numpy as np
 
-from twin.config import finite_tuple, load_toml
+from twin.config import finite_tuple, load_toml, read_toml
 from twin.robot.interfaces import ImuSample
 from twin.model.kinematics import ConeKinematics
 
@@ -187,13 +187,10 @@ class MountConfig:
 
 def load_mount(path: str | Path) -> MountConfig:
     """A MountConfig from a TOML file (a [mount] table, or the keys at top level)."""
-    import tomllib
-
     p = Path(path)
     if not p.is_file():
         raise ValueError(f"mount file {str(p)!r} does not exist")
-    with open(p, "rb") as fh:
-        data = tomllib.load(fh)
+    data = read_toml(p)
     return load_toml(MountConfig, p, table="mount" if "mount" in data else None)
 
 

@@ -14,6 +14,7 @@ import math
 import numpy as np
 
 from twin.analysis.oscillation import extremes, fit_damped_oscillation, period_from_signal
+from twin.errors import MeasurementError
 
 
 def measure_period(tilt: float, *, ab: float = 1.35, amplitude: float = math.radians(3.0),
@@ -50,6 +51,7 @@ def measure_period(tilt: float, *, ab: float = 1.35, amplitude: float = math.rad
     cfg = base.with_(**changes)
     model = RockingModel(obj, ab, hee, damping=cfg.damping)
     t3d = model.linearised_period()
+    model.linearised_damped()  # a damper at or above critical cannot rock: refuse before simulating
     with Scene(cfg) as scene:
         conf = scene.reset_rest([0.0, 0.0, hee + scene.rim_floor_offset], amplitude, 0.0)
         imu = SimImu(SimImuConfig.ideal(seed=seed) if ideal_imu else SimImuConfig(seed=seed))
@@ -73,11 +75,18 @@ def measure_period(tilt: float, *, ab: float = 1.35, amplitude: float = math.rad
     # the realistic IMU's fusion reads phi with an offset and a slow drift (its residual accelerometer offset
     # tilts the fused orientation; ~0.6 deg measured) while the damped swing shrinks towards it: fit a damped
     # oscillation with offset and drift to the whole record instead of timing zero crossings
-    _, used = period_from_signal(ts, phis - float(np.median(phis)), 3)
+    lin = model.linearised_damped()
+    try:
+        _, used = period_from_signal(ts, phis - float(np.median(phis)), 3)
+        state_period, _ = period_from_signal(np.array(st_t), np.array(st_phi), 3)
+    except MeasurementError as exc:
+        decay = lin["decay_per_rock"]
+        raise MeasurementError(
+            f"the swing dies out before 3 full cycles ({exc}): with damping {cfg.damping:g} N m s/rad the 3D model "
+            f"keeps {decay:.3f} of the amplitude per rock ({decay ** 6:.1e} after 3 cycles); use less damping "
+            f"(the scene's calibrated default keeps about 0.7 per rock) or a larger release amplitude") from None
     fit = fit_damped_oscillation(ts, phis, t3d)
     period = fit["period"]
-    state_period, _ = period_from_signal(np.array(st_t), np.array(st_phi), 3)
-    lin = model.linearised_damped()
     ext = np.abs(extremes(phis))
     ratios = ext[1:] / ext[:-1] if len(ext) > 1 else np.array([])
     return {

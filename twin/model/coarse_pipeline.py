@@ -29,6 +29,7 @@ class CoarseResult:
     sweep: float  # rad, |angle swept about A'| of one step
     contact: np.ndarray  # (n, 2) one step's trace relative to A', release on the -x axis
     euler_steps: int
+    completed: bool = True  # False: the trace left the sampled grid (or ran out of steps) before turning back
 
 
 def _field_grid(kin: ConeKinematics, h: float, n_rad: int, n_ang: int, sense: int, inward: bool):
@@ -56,6 +57,7 @@ def coarse_step(kin: ConeKinematics, h: float, rock: float, *, n_rad: int = 10, 
     p = np.array([-rho0, 0.0])
     trace = [p.copy()]
     switched = False
+    completed = False
     n = 0
     while n < max_steps:
         f = f_out if switched else f_in
@@ -71,12 +73,13 @@ def coarse_step(kin: ConeKinematics, h: float, rock: float, *, n_rad: int = 10, 
         if not switched and r <= rho_in + switch:
             switched = True
         if switched and r >= rho0:
+            completed = True
             break
     trace = np.array(trace)
     a0 = math.atan2(trace[0, 1], trace[0, 0])
     a1 = math.atan2(trace[-1, 1], trace[-1, 0])
     sweep = abs((a1 - a0 + math.pi) % (2 * math.pi) - math.pi)
-    return CoarseResult(displacement=float("nan"), sweep=sweep, contact=trace, euler_steps=n)
+    return CoarseResult(displacement=float("nan"), sweep=sweep, contact=trace, euler_steps=n, completed=completed)
 
 
 def coarse_displacement(kin: ConeKinematics, h: float, rock: float, steps: int, **kw) -> CoarseResult:
@@ -93,4 +96,4 @@ def coarse_displacement(kin: ConeKinematics, h: float, rock: float, steps: int, 
     for i in range(steps):
         p = p + (chord if i % 2 == 0 else mirrored)
     return CoarseResult(displacement=float(np.hypot(*p)), sweep=one.sweep, contact=one.contact,
-                        euler_steps=one.euler_steps)
+                        euler_steps=one.euler_steps, completed=one.completed)

@@ -43,6 +43,7 @@ from scipy import integrate
 
 from twin.model.geometry import ObjectPreset
 from twin.model.kinematics import ConeKinematics, angular_velocity_world, body_rotation
+from twin.errors import MeasurementError
 
 G = 9.81
 _CS = 1e-30  # complex-step size
@@ -272,7 +273,9 @@ class RockingModel:
         wn2 = k / M0
         sigma = self.damping * kd0 / (2 * M0)
         if sigma * sigma >= wn2:
-            raise ValueError("the damper is at or above critical: no oscillation")
+            critical = 2 * M0 * math.sqrt(wn2) / kd0
+            raise MeasurementError(f"no oscillation: the damper {self.damping:g} N m s/rad is at or above critical "
+                                   f"({critical:.4g} N m s/rad at this tilt); use less damping")
         td = 2 * math.pi / math.sqrt(wn2 - sigma * sigma)
         return {"period": 2 * math.pi / math.sqrt(wn2), "damped_period": td, "sigma": sigma,
                 "decay_per_rock": math.exp(-sigma * td / 2)}

@@ -101,10 +101,48 @@ class GaitPlan:
 
     @property
     def sideways_swing(self) -> float:
-        """Largest sideways distance of an apex waypoint from the line through A'_1 along the initial heading."""
+        """Largest sideways distance of an apex waypoint from its step pair's line: the line through the pair's
+        first A' along the pair's heading (the lean). Walking straight every pair starts on the line through A'_1
+        along the heading, so this is the zig-zag of the apex across the line of travel; with a turn it is the
+        same zig-zag, measured in each pair's own frame (not the curve of the path: `offset_from_start_line`)."""
+        w = self.waypoints[:, :2]
+        worst = 0.0
+        for i, st in enumerate(self.steps):
+            first = (i // 2) * 2
+            h = self.steps[first].heading
+            side = np.array([-math.sin(h), math.cos(h)])
+            worst = max(worst, abs(float((w[i + 1] - w[first]) @ side)))
+        return worst
+
+    @property
+    def offset_from_start_line(self) -> float:
+        """Largest sideways distance of an apex waypoint from the line through A'_1 along the initial heading
+        (equal to `sideways_swing` walking straight; with a turn it includes the curve of the path)."""
         h = self.spec.heading
         side = np.array([-math.sin(h), math.cos(h)])
         return float(np.max(np.abs((self.waypoints[:, :2] - self.waypoints[0, :2]) @ side)))
+
+    @property
+    def turn_jog(self) -> float:
+        """How far A' jumps sideways at each turn: the relocation ending a pair pivots the object about the
+        vertical through its contact G_end, so A' (rho_release from G) moves on a circle about G by the turn,
+        2 rho_release sin(|turn| / 2); 0 walking straight."""
+        return 2.0 * self.rho_start * abs(math.sin(self.spec.turn_per_pair / 2.0))
+
+    @property
+    def first_pair_direction(self) -> float:
+        """Direction of A'_1 -> A'_3 (the first step pair's advance, the jog of its turn included), rad from +x;
+        the heading (lean) walking straight. NaN for a one-step plan."""
+        if len(self.steps) < 2:
+            return float("nan")
+        d = self.waypoints[2, :2] - self.waypoints[0, :2]
+        return math.atan2(d[1], d[0])
+
+    @property
+    def final_heading(self) -> float:
+        """The lean (contact -> A' direction) after the last relocation, rad from +x: the initial heading plus
+        one turn per completed step pair."""
+        return self.spec.heading + (len(self.steps) // 2) * self.spec.turn_per_pair
 
     def contact_trace(self) -> np.ndarray:
         return np.vstack([s.contact for s in self.steps])
