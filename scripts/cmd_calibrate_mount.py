@@ -16,9 +16,13 @@ from __future__ import annotations
 
 import math
 import os
+import sys
 import tempfile
 import time
 from pathlib import Path
+
+from scripts import validate as v
+from scripts.cli import UsageError
 
 NAME = "calibrate-mount"
 HELP = "calibrate the IMU's mounting rotation on the object from a rest and a small-rocking recording"
@@ -29,30 +33,31 @@ RATE_HZ = 100.0
 def add_arguments(p) -> None:
     p.add_argument("--imu", required=True, metavar="URL",
                    help="IMU stream: device path, socket://127.0.0.1:PORT (rockwalk imu-emulate --tcp), loop://")
-    p.add_argument("--ab", type=float, required=True, metavar="M", help="distance B to the caged apex along the rod, m")
-    p.add_argument("--hee", type=float, required=True, metavar="M", help="apex height above the floor, m")
-    p.add_argument("--out", required=True, metavar="FILE.toml", help="where to write the [mount] table")
-    p.add_argument("--rest-s", type=float, default=3.0, metavar="S", help="rest recording, s (default 3)")
-    p.add_argument("--rock-s", type=float, default=6.0, metavar="S", help="rocking recording, s (default 6)")
+    p.add_argument("--ab", type=v.number(0.0, lo_open=True, unit="m"), required=True, metavar="M",
+                   help="distance B to the caged apex along the rod, m (> 0)")
+    p.add_argument("--hee", type=v.number(0.0, lo_open=True, unit="m"), required=True, metavar="M",
+                   help="apex height above the floor, m (> 0 and below --ab)")
+    p.add_argument("--out", required=True, metavar="FILE.toml", type=v.out_file(),
+                   help="where to write the [mount] table (the folder must exist; an existing file needs --force)")
+    p.add_argument("--rest-s", type=v.number(0.5, 600.0, lo_open=True, unit="s"), default=3.0, metavar="S",
+                   help="rest recording, s, in (0.5, 600] (default 3; with `rockwalk imu-emulate --rest-s R` keep it "
+                        "below R - 0.5: the emulated object is pushed R s after the connection)")
+    p.add_argument("--rock-s", type=v.number(1.0, 600.0, lo_open=True, unit="s"), default=6.0, metavar="S",
+                   help="rocking recording, s, in (1, 600] (default 6)")
     p.add_argument("--preset", default="cad_1p04kg", help="object preset name or TOML path (geometry)")
     p.add_argument("--gravity", choices=("quat", "accel"), default="quat",
                    help="gravity direction at rest from the fused quaternion (default) or the accelerometer")
-    p.add_argument("--motion-timeout", type=float, default=60.0, metavar="S",
+    p.add_argument("--motion-timeout", type=v.number(0.0, lo_open=True, unit="s"), default=60.0, metavar="S",
                    help="how long to wait for the rocking to start, s (default 60)")
-    p.add_argument("--motion-threshold-deg", type=float, default=2.0, metavar="DEG_PER_S",
+    p.add_argument("--motion-threshold-deg", type=v.number(0.0, lo_open=True, unit="deg/s"), default=2.0,
+                   metavar="DEG_PER_S",
                    help="gyro rate about the rest offset that counts as motion, deg/s (default 2)")
     p.add_argument("--force", action="store_true", help="replace an existing --out file")
+    p.add_argument("--no-progress", action="store_true", help="no progress bars on stderr during the recordings")
 
 
 def _check(args) -> None:
-    for name, lo in (("ab", 0.0), ("hee", 0.0), ("rest_s", 0.5), ("rock_s", 1.0), ("motion_timeout", 0.0),
-                     ("motion_threshold_deg", 0.0)):
-        v = getattr(args, name)
-        flag = "--" + name.replace("_", "-")
-        if not (math.isfinite(v) and v > lo):
-            raise ValueError(f"{flag} must be a finite number above {lo:g}, got {v!r}")
-    if args.rest_s > 600 or args.rock_s > 600:
-        raise ValueError("--rest-s and --rock-s must be at most 600 s")
+    # ranges are the validators' (scripts.validate); here the checks across flags and files
     if args.hee >= args.ab:
         raise ValueError(f"--hee ({args.hee} m) must be below --ab ({args.ab} m)")
     out = Path(args.out)
@@ -68,7 +73,16 @@ def _say(msg: str) -> None:
     print(msg, flush=True)
 
 
-def _record(imu, seconds: float, first=None, *, what: str) -> list:
+def _bar(args, total: float, desc: str, unit: str = "s"):
+    """A tqdm bar on stderr (only on a terminal, and not with --no-progress)."""
+    from tqdm import tqdm
+
+    return tqdm(total=round(total, 2), desc=desc, unit=unit, file=sys.stderr, leave=False,
+                disable=True if args.no_progress else None,
+                bar_format="{desc}: {bar} {n:.1f}/{total:.1f} {unit}")
+
+
+def _record(imu, seconds: float, first=None, *, what: str, bar=None) -> list:
     """Samples covering `seconds` of device time (starting with `first` if given); bounded in wall time."""
     out = [first] if first is not None else []
     deadline = time.monotonic() + seconds * 2.0 + 5.0
@@ -77,20 +91,28 @@ def _record(imu, seconds: float, first=None, *, what: str) -> list:
         if s is None:
             continue
         out.append(s)
-        if out[-1].t_device - out[0].t_device >= seconds - 0.5 / RATE_HZ:
+        span = out[-1].t_device - out[0].t_device
+        if bar is not None:
+            bar.n = round(min(span, seconds), 2)
+            bar.refresh()
+        if span >= seconds - 0.5 / RATE_HZ:
             return out
-    raise ValueError(f"--imu: the {what} recording got only {len(out)} samples in {seconds * 2 + 5:.0f} s "
-                     "(is the stream running at 100 Hz?)")
+    raise UsageError("--imu", f"the {what} recording got only {len(out)} samples in {seconds * 2 + 5:.0f} s "
+                              "(is the stream running at 100 Hz?)")
 
 
-def _wait_motion(imu, bias, threshold: float, timeout: float) -> list:
+def _wait_motion(imu, bias, threshold: float, timeout: float, bar=None) -> list:
     """Samples from the first of three consecutive ones rotating faster than `threshold` about `bias`."""
     import numpy as np
 
     run: list = []
-    deadline = time.monotonic() + timeout
+    t0 = time.monotonic()
+    deadline = t0 + timeout
     while time.monotonic() < deadline:
         s = imu.read(timeout=0.5)
+        if bar is not None:
+            bar.n = round(min(time.monotonic() - t0, timeout), 2)
+            bar.refresh()
         if s is None:
             continue
         if float(np.linalg.norm(np.asarray(s.gyro) - bias)) > threshold:
@@ -99,8 +121,14 @@ def _wait_motion(imu, bias, threshold: float, timeout: float) -> list:
                 return run
         else:
             run = []
-    raise ValueError(f"no rocking seen within --motion-timeout {timeout:g} s (gyro never above "
-                     f"{math.degrees(threshold):.1f} deg/s about its rest offset)")
+    raise UsageError("--motion-timeout", f"no rocking seen within --motion-timeout {timeout:g} s (gyro never above "
+                                         f"{math.degrees(threshold):.1f} deg/s about its rest offset)")
+
+
+_REST_ADVICE = ("the object was not still while the rest was recorded. With `rockwalk imu-emulate --rest-s R`: each "
+                "client gets R s of rest from its connection, so keep this --rest-s below R - 0.5 s (or raise R); "
+                "an older emulator counted R from its launch: restart it just before calibrating. With a real "
+                "object: hold it still until step 2 is announced")
 
 
 def run(args) -> int:
@@ -110,7 +138,8 @@ def run(args) -> int:
     from bridge.serial_imu import ImuLinkLost, SerialImu
     from twin.model.geometry import load_preset
     from twin.model.kinematics import ConeKinematics
-    from twin.estimation.mount import calibrate_mount, load_mount, rotation_angle
+    from twin.errors import MeasurementError
+    from twin.estimation.mount import calibrate_mount, check_rest, load_mount, rotation_angle
 
     preset = load_preset(args.preset)
     kin = ConeKinematics(preset.geometry, args.ab)
@@ -121,7 +150,7 @@ def run(args) -> int:
     try:
         imu = SerialImu(args.imu, wait_banner=True, banner_timeout=3.0)
     except ImuLinkLost as exc:
-        raise ValueError(f"--imu: {exc}") from None
+        raise UsageError("--imu", str(exc)) from None
     try:
         theta0 = math.degrees(kin.tilt(0.0, args.hee))
         _say(f"calibrate-mount: object AB {args.ab} m, apex height {args.hee} m: rest tilt {theta0:.2f} deg")
@@ -129,18 +158,25 @@ def run(args) -> int:
              f"(phi = 0). Recording {args.rest_s:g} s ...")
         first = imu.read(timeout=5.0)
         if first is None:
-            raise ValueError(f"--imu: no samples from {args.imu!r} within 5 s")
-        rest = _record(imu, args.rest_s, first, what="rest")
-        bias = np.mean([s.gyro for s in rest], axis=0)
-        _say(f"  rest: {len(rest)} samples; gyro offset {np.round(np.degrees(bias), 3).tolist()} deg/s")
+            raise UsageError("--imu", f"no samples from {args.imu!r} within 5 s")
+        with _bar(args, args.rest_s, "rest recording") as bar:
+            rest = _record(imu, args.rest_s, first, what="rest", bar=bar)
+        try:  # checked now, before the rocking is asked for
+            bias, _, _ = check_rest(rest, gravity_source=args.gravity)
+        except MeasurementError as exc:
+            raise UsageError("--rest-s", f"{exc}: {_REST_ADVICE}") from None
+        _say(f"  rest: {len(rest)} samples, still; gyro offset {np.round(np.degrees(bias), 3).tolist()} deg/s")
         _say(f"step 2/2: now tilt it a few degrees (3-5 deg) about that pose and let it ROCK freely; "
              f"waiting for the motion (up to {args.motion_timeout:g} s) ...")
-        start = _wait_motion(imu, bias, math.radians(args.motion_threshold_deg), args.motion_timeout)
+        with _bar(args, args.motion_timeout, "waiting for the rocking") as bar:
+            start = _wait_motion(imu, bias, math.radians(args.motion_threshold_deg), args.motion_timeout, bar=bar)
         _say(f"  rocking started; recording {args.rock_s:g} s ...")
-        rock = start + _record(imu, args.rock_s - (start[-1].t_device - start[0].t_device), what="rocking")
+        rest_of_rock = args.rock_s - (start[-1].t_device - start[0].t_device)
+        with _bar(args, rest_of_rock, "rocking recording") as bar:
+            rock = start + _record(imu, rest_of_rock, what="rocking", bar=bar)
         st = imu.stats()
     except ImuLinkLost as exc:
-        raise ValueError(f"--imu: link lost during the recording: {exc}") from None
+        raise UsageError("--imu", f"link lost during the recording: {exc}") from None
     finally:
         imu.close()
 

@@ -92,10 +92,6 @@ def _check_args(args) -> None:
         _check_bindable(args.host)
         print(f"warning: binding a non-loopback address {args.host}: the emulator is reachable from the network",
               file=sys.stderr, flush=True)
-    for name in ("rtde_port", "dashboard_port", "script_port"):
-        v = getattr(args, name)
-        if not 0 < v < 65536:
-            raise ValueError(f"--{name.replace('_', '-')} must be 1..65535, got {v}")
     if args.seconds is not None and not (math.isfinite(args.seconds) and args.seconds > 0):
         raise ValueError(f"--seconds must be > 0, got {args.seconds}")
     if not (math.isfinite(args.status_every) and args.status_every >= 0):

@@ -35,6 +35,7 @@ from typing import Sequence
 import numpy as np
 
 from twin.config import finite_tuple, load_toml, read_toml
+from twin.errors import MeasurementError
 from twin.robot.interfaces import ImuSample
 from twin.model.kinematics import ConeKinematics
 
@@ -225,6 +226,33 @@ def _arrays(samples: Sequence[ImuSample], name: str, minimum: int):
     return q, g, a
 
 
+def check_rest(rest: Sequence[ImuSample], *, gravity_source: str = "quat", max_rest_rate: float = math.radians(5.0),
+               max_rest_spread: float = math.radians(1.0)) -> tuple[np.ndarray, np.ndarray, float]:
+    """The rest recording's gyro offset, mean up direction (sensor frame) and gravity spread (rad rms), or a
+    twin.errors.MeasurementError when the object was not still (gyro beyond `max_rest_rate` about its mean, or
+    the up direction spreading beyond `max_rest_spread`). `calibrate_mount` applies it; a recorder can call it
+    as soon as the rest is recorded, before asking for the rocking."""
+    if gravity_source not in ("quat", "accel"):
+        raise ValueError(f"gravity_source must be 'quat' or 'accel', got {gravity_source!r}")
+    q_r, g_r, a_r = _arrays(rest, "rest samples", 20)
+    bias = g_r.mean(axis=0)
+    rest_rate = float(np.max(np.linalg.norm(g_r - bias, axis=1)))
+    if rest_rate > max_rest_rate:
+        raise MeasurementError(f"rest samples: the object moved (gyro up to {math.degrees(rest_rate):.2f} deg/s "
+                               f"about its mean; limit {math.degrees(max_rest_rate):.2f} deg/s)")
+    if gravity_source == "quat":
+        ups = gravity_up_sensor(q_r)
+    else:
+        ups = a_r / np.linalg.norm(a_r, axis=1)[:, None]
+    up_s = ups.mean(axis=0)
+    up_s /= np.linalg.norm(up_s)
+    spread = float(np.sqrt(np.mean(np.arccos(np.clip(ups @ up_s, -1, 1)) ** 2)))
+    if spread > max_rest_spread:
+        raise MeasurementError(f"rest samples: gravity direction spreads by {math.degrees(spread):.2f} deg rms "
+                               f"(limit {math.degrees(max_rest_spread):.2f} deg): not at rest")
+    return bias, up_s, spread
+
+
 def calibrate_mount(rest: Sequence[ImuSample], rocking: Sequence[ImuSample], kin: ConeKinematics, hee: float, *,
                     gravity_source: str = "quat", max_rest_rate: float = math.radians(5.0),
                     max_rest_spread: float = math.radians(1.0), max_sharpness: float = 0.05,
@@ -238,23 +266,9 @@ def calibrate_mount(rest: Sequence[ImuSample], rocking: Sequence[ImuSample], kin
     kin.check_height(hee)
     if gravity_source not in ("quat", "accel"):
         raise ValueError(f"gravity_source must be 'quat' or 'accel', got {gravity_source!r}")
-    q_r, g_r, a_r = _arrays(rest, "rest samples", 20)
     _, g_k, _ = _arrays(rocking, "rocking samples", 20)
-    bias = g_r.mean(axis=0)
-    rest_rate = float(np.max(np.linalg.norm(g_r - bias, axis=1)))
-    if rest_rate > max_rest_rate:
-        raise ValueError(f"rest samples: the object moved (gyro up to {math.degrees(rest_rate):.2f} deg/s about "
-                         f"its mean; limit {math.degrees(max_rest_rate):.2f} deg/s)")
-    if gravity_source == "quat":
-        ups = gravity_up_sensor(q_r)
-    else:
-        ups = a_r / np.linalg.norm(a_r, axis=1)[:, None]
-    up_s = ups.mean(axis=0)
-    up_s /= np.linalg.norm(up_s)
-    spread = float(np.sqrt(np.mean(np.arccos(np.clip(ups @ up_s, -1, 1)) ** 2)))
-    if spread > max_rest_spread:
-        raise ValueError(f"rest samples: gravity direction spreads by {math.degrees(spread):.2f} deg rms "
-                         f"(limit {math.degrees(max_rest_spread):.2f} deg): not at rest")
+    bias, up_s, spread = check_rest(rest, gravity_source=gravity_source, max_rest_rate=max_rest_rate,
+                                    max_rest_spread=max_rest_spread)
     w = g_k - bias
     # the axis moves with phi (A - G turns in the body frame); the fastest samples are those nearest phi = 0,
     # so keep the samples above `fast_fraction` of the peak rate
@@ -291,5 +305,5 @@ def calibrate_mount(rest: Sequence[ImuSample], rocking: Sequence[ImuSample], kin
                             axis_gravity_angle=ang, axis_residual=resid, n_rest=len(rest), n_rock=len(rocking))
 
 
-__all__ = ["MountCalibration", "MountConfig", "calibrate_mount", "gravity_up_sensor", "load_mount", "matrix_quat",
+__all__ = ["MountCalibration", "MountConfig", "calibrate_mount", "check_rest", "gravity_up_sensor", "load_mount", "matrix_quat",
            "matrix_rpy", "quat_matrix", "rotation_angle", "rpy_matrix", "save_mount", "triad"]
