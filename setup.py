@@ -23,6 +23,8 @@ setup(
         "filterpy==2.0.0",
         "pyserial==3.5",
         "matplotlib>=3.7,<4",
+        # progress bars on stderr for the long waits (calibrate-mount, fig5 --twin)
+        "tqdm>=4.66,<5",
     ],
     extras_require={
         "test": [

@@ -37,7 +37,9 @@ def add_arguments(p) -> None:
     p.add_argument("--no-progress", action="store_true", help="no progress bar on stderr for the twin runs")
 
 
-def run(args) -> int:
+def compute_rows(args, *, progress: bool = True) -> tuple[object, list[dict]]:
+    """(preset, rows): for each angle the planar (Eq. 2) and 3D linearised periods and, every --twin-every-th
+    angle with --twin, the twin's measured period."""
     import numpy as np
 
     from twin.model.dynamics import RockingModel, planar_period
@@ -56,7 +58,7 @@ def run(args) -> int:
     angles = np.linspace(args.min_deg, args.max_deg, args.n)
     twin_at = [i for i in range(args.n) if args.twin and i % args.twin_every == 0]
     bar = None
-    if twin_at and not args.no_progress:
+    if twin_at and progress and not args.no_progress:
         from tqdm import tqdm
 
         bar = tqdm(total=len(twin_at), desc="fig5 twin runs", unit="angle", file=sys.stderr, leave=False,
@@ -84,19 +86,35 @@ def run(args) -> int:
     finally:
         if bar is not None:
             bar.close()
-    if args.plot:
-        from twin.plotting import period_figure
+    return pre, rows
 
-        table = [[r["tilt_deg"], r["planar_model_period_s"], r["model3d_period_s"], r.get("twin_period_s", np.nan)]
-                 for r in rows]
-        period_figure(table if args.twin else [t[:3] for t in table], args.plot)
-    head = f"{'tilt deg':>9s} {'planar s':>9s} {'3D s':>9s}" + (f" {'twin s':>9s}" if args.twin else "")
-    lines = [head]
+
+def table_lines(rows: list[dict], twin: bool) -> list[str]:
+    """The printed table (what --table writes)."""
+    lines = [f"{'tilt deg':>9s} {'planar s':>9s} {'3D s':>9s}" + (f" {'twin s':>9s}" if twin else "")]
     for r in rows:
         line = f"{r['tilt_deg']:9.2f} {r['planar_model_period_s']:9.4f} {r['model3d_period_s']:9.4f}"
-        if args.twin:
+        if twin:
             line += f" {r['twin_period_s']:9.4f}" if "twin_period_s" in r else f" {'':9s}"
-        lines.append(line)
+        lines.append(line.rstrip() if not twin else line)
+    return lines
+
+
+def plot(rows: list[dict], twin: bool, path: str) -> None:
+    import numpy as np
+
+    from twin.plotting import period_figure
+
+    table = [[r["tilt_deg"], r["planar_model_period_s"], r["model3d_period_s"], r.get("twin_period_s", np.nan)]
+             for r in rows]
+    period_figure(table if twin else [t[:3] for t in table], path)
+
+
+def run(args) -> int:
+    pre, rows = compute_rows(args)
+    if args.plot:
+        plot(rows, args.twin, args.plot)
+    lines = table_lines(rows, args.twin)
     if args.table:
         with v.open_output(args.table, False, flag="--table") as fh:
             fh.write("\n".join(lines) + "\n")

@@ -140,38 +140,48 @@ def build(args):
     return plan, kin, out
 
 
+def report(args, out) -> list[str]:
+    """The plan's text report, line by line (what `rockwalk plan` prints without --json)."""
+    lines = [f"rock-and-walk plan: AB {args.ab} m, hee {args.hee} m, rock {args.rock_deg} deg, {out['steps']} steps",
+             f"  tilt at rest           {out['tilt_deg']:.3f} deg",
+             f"  annulus                {out['rho_inner_m']:.4f} .. {out['rho_outer_m']:.4f} m",
+             f"  sweep per step         {out['sweep_deg']:.4f} deg",
+             f"  displacement (exact)   {out['displacement_m']:.4f} m ({out['step_forward_m'] * 1000:.2f} mm/step)"]
+    if out.get("coarse_pipeline_displacement_m") is not None:
+        lines.append(f"  authors' coarse pipeline re-run: {out['coarse_pipeline_displacement_m']:.3f} m")
+    elif "coarse_pipeline_note" in out:
+        lines.append(f"  authors' coarse pipeline re-run: none ({out['coarse_pipeline_note']})")
+    lines.append(f"  sideways swing of A'   {out['sideways_swing_m']:.4f} m (zig-zag of the apex across each step "
+                 "pair's line)")
+    if args.turn_deg != 0.0:
+        lines.append(f"  turn                   {args.turn_deg:g} deg per step pair, pivoting the object about its "
+                     f"contact G_end: A' jogs {1000 * out['turn_jog_m']:.1f} mm sideways at each turn")
+        if out["first_pair_direction_deg"] is not None:
+            lines.append(f"    first pair A'_1 -> A'_3 heads {out['first_pair_direction_deg']:.2f} deg (lean "
+                         f"{args.heading_deg:g} deg + the jog); final lean {out['final_heading_deg']:.2f} deg")
+        lines.append(f"    largest offset of A' from the start line {out['offset_from_start_line_m']:.4f} m "
+                     "(the path curves)")
+    lines.append(f"  step duration (3D)     {out['step_duration_s']:.4f} s -> {out['predicted_speed_cm_s']:.3f} cm/s")
+    if "steps_fit" in out:
+        lines.append(f"  steps inside workspace {out['steps_fit']} of {out['steps']}; miss {out['miss_m']:.3f} m")
+    if args.plot:
+        lines.append(f"  plots: {args.plot}")
+    return lines
+
+
+def plot(args, plan, kin, path=None) -> None:
+    from twin.plotting import plan_figure
+
+    plan_figure(plan, kin, path or args.plot, title=f"AB {args.ab} m, hee {args.hee} m, arc BX {args.rock_deg} deg: "
+                                                     f"{len(plan.steps)} steps")
+
+
 def run(args) -> int:
     plan, kin, out = build(args)
     if args.plot:
-        from twin.plotting import plan_figure
-
-        plan_figure(plan, kin, args.plot, title=f"AB {args.ab} m, hee {args.hee} m, arc BX {args.rock_deg} deg: "
-                                               f"{len(plan.steps)} steps")
+        plot(args, plan, kin)
     if args.json:
         print(json.dumps(out))
     else:
-        print(f"rock-and-walk plan: AB {args.ab} m, hee {args.hee} m, rock {args.rock_deg} deg, {out['steps']} steps")
-        print(f"  tilt at rest           {out['tilt_deg']:.3f} deg")
-        print(f"  annulus                {out['rho_inner_m']:.4f} .. {out['rho_outer_m']:.4f} m")
-        print(f"  sweep per step         {out['sweep_deg']:.4f} deg")
-        print(f"  displacement (exact)   {out['displacement_m']:.4f} m ({out['step_forward_m'] * 1000:.2f} mm/step)")
-        if out.get("coarse_pipeline_displacement_m") is not None:
-            print(f"  authors' coarse pipeline re-run: {out['coarse_pipeline_displacement_m']:.3f} m")
-        elif "coarse_pipeline_note" in out:
-            print(f"  authors' coarse pipeline re-run: none ({out['coarse_pipeline_note']})")
-        print(f"  sideways swing of A'   {out['sideways_swing_m']:.4f} m (zig-zag of the apex across each step "
-              f"pair's line)")
-        if args.turn_deg != 0.0:
-            print(f"  turn                   {args.turn_deg:g} deg per step pair, pivoting the object about its "
-                  f"contact G_end: A' jogs {1000 * out['turn_jog_m']:.1f} mm sideways at each turn")
-            if out["first_pair_direction_deg"] is not None:
-                print(f"    first pair A'_1 -> A'_3 heads {out['first_pair_direction_deg']:.2f} deg (lean "
-                      f"{args.heading_deg:g} deg + the jog); final lean {out['final_heading_deg']:.2f} deg")
-            print(f"    largest offset of A' from the start line {out['offset_from_start_line_m']:.4f} m "
-                  "(the path curves)")
-        print(f"  step duration (3D)     {out['step_duration_s']:.4f} s -> {out['predicted_speed_cm_s']:.3f} cm/s")
-        if "steps_fit" in out:
-            print(f"  steps inside workspace {out['steps_fit']} of {out['steps']}; miss {out['miss_m']:.3f} m")
-        if args.plot:
-            print(f"  plots: {args.plot}")
+        print("\n".join(report(args, out)))
     return 0

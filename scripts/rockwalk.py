@@ -81,7 +81,9 @@ def main(argv: list[str] | None = None) -> int:
         return int(exc.code or 0)
     prog = f"rockwalk {args.command}"
     try:
-        return int(args._run(args) or 0)
+        rc = int(args._run(args) or 0)
+        sys.stdout.flush()  # a reader that went away (`| head`) shows here, inside the error path
+        return rc
     except KeyboardInterrupt:
         print("interrupted", file=sys.stderr)
         return 130
