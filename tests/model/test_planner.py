@@ -148,3 +148,30 @@ def test_cli_bad_input_is_a_clear_error():
     r = _cli("plan", "--ab", "1.35", "--hee", "1.5", "--rock-deg", "14", "--steps", "4")
     assert r.returncode == 2
     assert "hee" in r.stderr and "Traceback" not in r.stderr
+
+
+def test_turn_figures_say_what_they_are(planner):
+    """Issue 14: with --heading-deg 90 --turn-deg 2 the first pair went at 106 deg and the "sideways swing" read
+    0.80 m. The pair's direction is the lean plus the jog of A' when the object pivots about its contact by the
+    turn (2 rho_release sin(turn / 2) sideways); the swing is the zig-zag across each pair's own line, the 0.80 m
+    the curve of the path away from the start line."""
+    rock, turn = math.radians(14), math.radians(2)
+    straight = planner.plan(GaitSpec(ab=1.35, hee=1.26, rock=rock, steps=40, heading=math.pi / 2))
+    turning = planner.plan(GaitSpec(ab=1.35, hee=1.26, rock=rock, steps=40, heading=math.pi / 2, turn_per_pair=turn))
+    assert straight.turn_jog == 0.0
+    assert straight.sideways_swing == pytest.approx(straight.offset_from_start_line, abs=1e-12)
+    assert turning.sideways_swing == pytest.approx(straight.sideways_swing, abs=1e-12)  # congruent pairs
+    assert turning.offset_from_start_line > 4 * turning.sideways_swing  # the curve, 0.80 m against 0.17 m
+    # the jog: where the turn put A'_3 against where the straight rule (two chords) would have
+    w = turning.waypoints[:, :2]
+    chords = sum(s.contact_end - s.contact_start for s in turning.steps[:2])
+    assert np.linalg.norm(w[2] - (w[0] + chords)) == pytest.approx(turning.turn_jog, abs=1e-12)
+    assert turning.turn_jog == pytest.approx(2 * turning.rho_start * math.sin(turn / 2), abs=1e-15)
+    d = w[2] - w[0]
+    assert turning.first_pair_direction == pytest.approx(math.atan2(d[1], d[0]), abs=1e-15)
+    # the pair's direction is the lean plus the jog's angle seen from A'_1 (chords along the lean, jog across)
+    jog_angle = math.atan2(turning.turn_jog * math.cos(turn / 2),
+                           np.linalg.norm(chords) - turning.turn_jog * math.sin(turn / 2))
+    assert turning.first_pair_direction == pytest.approx(math.pi / 2 + jog_angle, abs=1e-12)
+    assert math.degrees(turning.first_pair_direction) == pytest.approx(106.19, abs=0.005)  # the issue's 106 deg
+    assert math.degrees(turning.final_heading) == pytest.approx(90 + 20 * 2)
