@@ -33,6 +33,8 @@ def _marks_in(text: str):
     """(figure, key, format, the number written right before the marker) for each marker in `text`."""
     out = []
     for m in MARKER.finditer(text):
+        if text[max(0, m.start() - 1):m.start()] == "`":
+            continue  # the marker shown as code (docs/ARCHITECTURE.md explains the syntax)
         num = re.search(r"[-+]?\d+(?:\.\d+)?(?:e[-+]?\d+)?$", text[:m.start()])
         out.append((m.group(1), m.group(2), m.group(3), num.group(0) if num else None))
     return out
@@ -116,6 +118,7 @@ def test_fig5_table_model_columns_are_the_code_and_twin_column_the_record(record
 
 def test_marker_parser_reads_the_number_before_it():
     text = ("walks **1.189<!--fig plan_row1.displacement_m:.3f--> m** and 7.5<!--fig plan_row1.leaf_gap_mm:.1f--> mm, "
-            "within +1.44<!--fig fig5_period.twin_error_pct_worst:+.2f--> %; bare <!--fig a.b:.1f-->")
+            "within +1.44<!--fig fig5_period.twin_error_pct_worst:+.2f--> %; bare <!--fig a.b:.1f-->; "
+            "as code `<!--fig NAME.KEY:FMT-->`")
     assert _marks_in(text) == [("plan_row1", "displacement_m", ".3f", "1.189"), ("plan_row1", "leaf_gap_mm", ".1f", "7.5"),
                                ("fig5_period", "twin_error_pct_worst", "+.2f", "+1.44"), ("a", "b", ".1f", None)]
