@@ -30,7 +30,7 @@ import numpy as np  # noqa: E402
 
 from twin.model.geometry import load_preset  # noqa: E402
 from twin.sim.scene import Scene  # noqa: E402
-from twin.sim.scene_config import SceneConfig  # noqa: E402
+from twin.sim.scene_config import HolderKind, SceneConfig  # noqa: E402
 from twin.sim.imu import SimImu, SimImuConfig  # noqa: E402
 
 AB, HEE = 1.35, 1.26
@@ -110,7 +110,7 @@ def energy_loss(cfg: SceneConfig, amplitude: float, periods: int = 3, engine: di
             wall += time.perf_counter() - t0
             ts.append(scene.time)
             phis.append(scene.euler()[2])
-            if i % 10 == 0 and scene.cage is not None:
+            if i % 10 == 0 and scene.holder.kind is HolderKind.CAGE:
                 rod = max(rod, scene.rod_offset_in_cage())
             if i in marks:
                 out[marks[i]] = 1.0 - (scene.energy() - e_eq) / e0

@@ -183,17 +183,18 @@ def _noisy_run(seed: int, holder: str = "cage", preset: str = "cad_1p04kg", dura
     rng = np.random.default_rng(seed)
     with Scene(SceneConfig(holder=holder, preset=preset)) as s:
         _rest(s, phi=math.radians(10))
-        s.attach_imu(SimImu(SimImuConfig(seed=seed)))
+        imu = s.attach_imu(SimImu(SimImuConfig(seed=seed)))
         q0 = np.array(s.arm.joint_positions())
-        traj = []
+        traj, samples = [], []
         for k in range(int(round(duration / 0.01))):
             s.arm.set_joint_targets(q0 + rng.normal(0.0, 0.002, 6))
             s.arm.step(0.01)
+            samples.extend(imu.samples())
             st = s.object_state()
             traj.append(np.concatenate([st.position, st.rotation.ravel(), st.linear_velocity, st.angular_velocity,
                                         s.arm.joint_positions()]))
         assert s.arm.time == pytest.approx(duration)
-        return np.array(traj), [asdict(x) for x in s.imu_samples]
+        return np.array(traj), [asdict(x) for x in samples]
 
 
 def test_same_seed_gives_identical_trajectories():
@@ -259,7 +260,7 @@ def test_default_base_pose_reaches_a_long_straight_walk():
             for x in np.linspace(-0.9, 0.9, 10):
                 for phi in (-math.radians(14), math.radians(14)):
                     conf = s.kin.rest_configuration([x, y, HEE], phi, 0.0)
-                    hole = conf.apex + s.cage_clearance * s._holding_force_direction(conf)
+                    hole = conf.apex + s.cage_clearance * s.holder.holding_direction(conf)
                     q = s.ik_world(s.tool_pose_for(hole, conf.rotation), q)
                     assert np.all(np.isfinite(q))
 
@@ -271,7 +272,7 @@ def test_cage_contact_settings_reach_the_engine(mount):
     cfg = SceneConfig(cage_mount=mount)
     with Scene(cfg) as s:
         rod = p.getDynamicsInfo(s.object, -1, physicsClientId=s.client)
-        cage = p.getDynamicsInfo(s.cage, s.cage_link, physicsClientId=s.client)
+        cage = p.getDynamicsInfo(s.holder.body, s.holder.link, physicsClientId=s.client)
         assert rod[1] * cage[1] == pytest.approx(cfg.cage_friction)
         assert cage[6] == 0.0 and cage[7] == 0.0 and cage[5] == 0.0  # rolling, spinning, restitution
         assert cage[9] == pytest.approx(cfg.cage_contact_stiffness) and cage[8] == pytest.approx(cfg.cage_contact_damping)
@@ -286,14 +287,14 @@ def test_default_base_pose_keeps_arm_and_pedestal_clear_of_the_object():
     with Scene(SceneConfig()) as s:
         q = s.arm.joint_positions()
         links = [k for k in range(-1, p.getNumJoints(s.arm.body, physicsClientId=s.client))
-                 if not (s.cage == s.arm.body and k == s.cage_link)]  # the arm's links, not a cage on it
+                 if not (s.holder.body == s.arm.body and k == s.holder.link)]  # the arm's links, not a cage on it
         worst_arm, worst_ped = math.inf, math.inf
         for y in (-0.25, 0.0, 0.25):
             for x in np.linspace(-0.9, 0.9, 7):
                 for phi in (-math.radians(14), 0.0, math.radians(14)):
                     conf = s.kin.rest_configuration([x, y, HEE], phi, 0.0)
                     s.set_object_pose(conf.rotation, conf.disk_centre)
-                    hole = conf.apex + s.cage_clearance * s._holding_force_direction(conf)
+                    hole = conf.apex + s.cage_clearance * s.holder.holding_direction(conf)
                     q = s.ik_world(s.tool_pose_for(hole, conf.rotation), q)
                     s.arm.reset_joints(q)
                     for link in links:
@@ -312,18 +313,19 @@ def _feed_run(rate: float, seconds: float = 1.5):
                        accel_offset_sd=0.0, quantize=False)
     with Scene(SceneConfig(imu_feed_rate=rate)) as s:
         _rest(s, phi=math.radians(14))
-        s.attach_imu(SimImu(cfg))
+        imu = s.attach_imu(SimImu(cfg))
         q0 = np.array(s.arm.joint_positions())
-        states, counts = [], []
+        states, counts, samples = [], [], []
         for k in range(int(round(seconds / s.time_step))):
             u = min(max((k * s.time_step - 0.5) / 0.4, 0.0), 1.0)
             turn = math.radians(6) * (10 * u**3 - 15 * u**4 + 6 * u**5)
             s.arm.set_joint_targets(q0 + np.array([turn, 0.0, 0.0, 0.0, 0.0, 0.0]))
             s.step()
-            counts.append(len(s.imu_samples))
+            samples.extend(imu.samples())
+            counts.append(len(samples))
             pos, q = p.getBasePositionAndOrientation(s.object, physicsClientId=s.client)
             states.append(pos + q + p.getBaseVelocity(s.object, physicsClientId=s.client)[1])
-        return np.array(states), counts, list(s.imu_samples)
+        return np.array(states), counts, samples
 
 
 def test_imu_fed_every_second_step_reads_like_every_step():
@@ -353,18 +355,19 @@ def test_link_mount_is_one_rigid_multibody_with_the_end_effector():
     constraint): its frame is tool0 to rounding, its inertial is the end-effector URDF's, the arm does not collide
     with it, and the scene has one body fewer than with the constraint mount."""
     with Scene(SceneConfig(cage_mount="constraint")) as a, Scene(SceneConfig(cage_mount="link")) as b:
-        assert b.cage == b.arm.body and b.cage_constraint is None and b.cage_link == b.arm.link_index("cage")
+        assert (b.holder.body == b.arm.body and b.holder.constraint is None
+                and b.holder.link == b.arm.link_index("cage"))
         assert p.getNumBodies(physicsClientId=b.client) == p.getNumBodies(physicsClientId=a.client) - 1
         assert p.getNumConstraints(physicsClientId=b.client) == 0
-        ia = p.getDynamicsInfo(a.cage, -1, physicsClientId=a.client)
-        ib = p.getDynamicsInfo(b.cage, b.cage_link, physicsClientId=b.client)
+        ia = p.getDynamicsInfo(a.holder.body, -1, physicsClientId=a.client)
+        ib = p.getDynamicsInfo(b.holder.body, b.holder.link, physicsClientId=b.client)
         assert ib[0] == pytest.approx(ia[0]) and ib[0] == pytest.approx(SceneConfig().cage_mass)
         np.testing.assert_allclose(ib[2], ia[2], rtol=1e-9)
         np.testing.assert_allclose(ib[3], ia[3], atol=1e-12)  # COM in the link frame
         _rest(b, phi=math.radians(14))
         for _ in range(300):
             b.step()
-        np.testing.assert_allclose(b._cage_frame(), b.tool_pose_world(), atol=1e-9)
+        np.testing.assert_allclose(b.holder.frame_world(), b.tool_pose_world(), atol=1e-9)
         assert not p.getContactPoints(b.arm.body, b.arm.body, physicsClientId=b.client)
         assert b.rod_offset_in_cage() <= b.cage_clearance + 5e-4
 

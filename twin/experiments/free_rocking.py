@@ -54,22 +54,24 @@ def measure_period(tilt: float, *, ab: float = 1.35, amplitude: float = math.rad
     model.linearised_damped()  # a damper at or above critical cannot rock: refuse before simulating
     with Scene(cfg) as scene:
         conf = scene.reset_rest([0.0, 0.0, hee + scene.rim_floor_offset], amplitude, 0.0)
-        imu = SimImu(SimImuConfig.ideal(seed=seed) if ideal_imu else SimImuConfig(seed=seed))
-        scene.attach_imu(imu)
+        sensor = SimImu(SimImuConfig.ideal(seed=seed) if ideal_imu else SimImuConfig(seed=seed))
+        imu = scene.attach_imu(sensor)  # read as a twin.robot.interfaces.Imu, after every step
+        samples = []
         duration = (cycles + 1.25) * t3d * 1.15
         max_rod_offset = 0.0
         n = int(round(duration / scene.time_step))
         st_t, st_phi = [], []
         for k in range(n):
             scene.step()
+            samples.extend(imu.samples())
             if k % 10 == 0:
                 max_rod_offset = max(max_rod_offset, scene.rod_offset_in_cage())
             st_t.append(scene.time)
             st_phi.append(scene.euler()[2])
-        samples = scene.imu_samples
+        imu.close()
         apex_drift = float(np.linalg.norm(scene.apex_world() - conf.apex))
         clearance = scene.cage_clearance
-    r_bs = imu.r_body_sensor
+    r_bs = sensor.r_body_sensor
     ts = np.array([s.t_host for s in samples])
     phis = np.array([euler_from_rotation(quat_to_matrix(s.quat) @ r_bs.T)[2] for s in samples])
     # the realistic IMU's fusion reads phi with an offset and a slow drift (its residual accelerometer offset

@@ -68,6 +68,12 @@ What each field models:
 the quantisation (the kind simulation of the first version, for analytic unit tests).
 Deterministic for a seed: each effect draws from its own stream (numpy SeedSequence(seed).spawn), so turning
 one effect off leaves the others' random numbers unchanged.
+
+On a twin.sim.scene.Scene, `scene.attach_imu(SimImu(...))` returns a twin.sim.scene_imu.SceneImu: the scene feeds
+the sensor and its samples are read through that Imu.
+
+(Over 600 lines on purpose: one sensor model, of which this docstring is the specification; its configuration,
+filters, fusion and sampling share the sensor's state and are read together.)
 """
 from __future__ import annotations
 
@@ -375,7 +381,8 @@ class SimImuConfig:
 
 # ---- the sensor --------------------------------------------------------------------------------------------
 class SimImu:
-    """Simulated IMU; implements twin.robot.interfaces.Imu (read() never blocks: time moves only with update())."""
+    """Simulated IMU; implements twin.robot.interfaces.Imu (read() never blocks: time moves only with update()).
+    Fed by a Scene, it is read through the SceneImu that Scene.attach_imu returns (twin.sim.scene_imu)."""
 
     def __init__(self, config: SimImuConfig | None = None):
         self.config = cfg = config or SimImuConfig()

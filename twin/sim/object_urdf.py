@@ -31,14 +31,19 @@ The scene's floor uses lateral friction 1.0 and PyBullet multiplies the two, so 
 """
 from __future__ import annotations
 
+import contextlib
 import math
+import os
+import tempfile
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Iterator
 from xml.sax.saxutils import escape
 
 import numpy as np
 
 from twin.model.geometry import ObjectPreset, load_preset
+from twin.sim.scene_config import SceneConfig
 
 #: Radius, m, with which PyBullet 3.2.7 rounds an implicit cylinder's edges (measured; see the module doc).
 IMPLICIT_CYLINDER_ROUNDING = 0.001
@@ -245,8 +250,15 @@ def object_urdf(preset: ObjectPreset, options: ObjectUrdfOptions = ObjectUrdfOpt
     return "\n".join(lines) + "\n" + "".join(body) + "\n".join(tail)
 
 
-#: The cage's own lateral friction: PyBullet multiplies it with the rod's (0.6), so the pair has 0.8 (SceneConfig).
-CAGE_LATERAL_FRICTION = 0.8 / 0.6
+def cage_lateral_friction(pair_friction: float, rod_friction: float = ObjectUrdfOptions.lateral_friction) -> float:
+    """The cage's own lateral friction that gives the rod-ring pair the friction `pair_friction`: PyBullet
+    multiplies the two bodies' values (0 if the rod's is 0). The one place this formula is written: the shipped
+    end-effector URDF, twin.sim.holders.Cage and its engine settings use it."""
+    return pair_friction / rod_friction if rod_friction > 0 else 0.0
+
+
+#: The shipped cage's own lateral friction: the pair's (SceneConfig's default cage_friction) over the rod's.
+CAGE_LATERAL_FRICTION = cage_lateral_friction(SceneConfig.cage_friction)
 
 
 def end_effector_urdf(hole_diameter: float = 0.06, standoff: float = 0.2, capsules: int = 32,
@@ -264,7 +276,7 @@ def end_effector_urdf(hole_diameter: float = 0.06, standoff: float = 0.2, capsul
     (approximate; it only loads the arm's wrist). Contact: `lateral_friction` (the cage's own value; PyBullet multiplies it with the rod's),
     restitution, rolling and spinning friction 0, and a stiff contact (`contact_stiffness` N/m,
     `contact_damping` N s/m: PyBullet turns them into the pair's ERP and CFM; 0 and 0: not written, the pair
-    uses the world's contactERP). twin.sim.scene sets the same values.
+    uses the world's contactERP). twin.sim.holders.Cage sets the same values in the engine.
     """
     for name, v in (("hole_diameter", hole_diameter), ("standoff", standoff), ("thickness", thickness),
                     ("mass", mass)):
@@ -336,6 +348,18 @@ def end_effector_urdf(hole_diameter: float = 0.06, standoff: float = 0.2, capsul
         mid = centre + apothem * n
         body.append(_cylinder(f"ring_{k}", mid - 0.5 * side * t, mid + 0.5 * side * t, rc, "alu"))
     return "\n".join(lines) + "\n" + "".join(body) + "  </link>\n</robot>\n"
+
+
+@contextlib.contextmanager
+def urdf_file(text: str) -> Iterator[str]:
+    """A temporary .urdf file holding `text`, for p.loadURDF (which reads only files); removed on exit."""
+    fd, path = tempfile.mkstemp(suffix=".urdf", prefix="rockwalk_")
+    try:
+        with os.fdopen(fd, "w") as fh:
+            fh.write(text)
+        yield path
+    finally:
+        os.unlink(path)
 
 
 def write_shipped(directory: str | Path | None = None) -> list[Path]:

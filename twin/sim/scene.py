@@ -1,13 +1,22 @@
 """The PyBullet twin: floor, a UR10 on a pedestal, the rocking object, and the cage (or an ideal pivot) on tool0.
 
 `Scene(config)` owns ONE PyBullet client (p.DIRECT unless config.gui) and no module state; several scenes can
-live side by side. Stepping the scene steps everything, in this order, once per physics step (1 kHz default):
+live side by side. It builds the world in named steps (engine settings, floor, pedestal, arm, object, holder,
+collision filters), holds the apex with its holder, steps, damps and feeds the IMU; the parts with a job of
+their own live beside it:
+
+- twin.sim.holders: the end effector on tool0 (`Scene.holder`: a Cage, mounted as a link of the arm or as its
+  own body on a constraint, or an ideal Pivot): builds itself, places itself at a rest pose, reports its centre
+  and the rod's offset from it;
+- twin.sim.scene_imu: the attached simulated IMU as a twin.robot.interfaces.Imu (`attach_imu` returns it).
+
+Stepping the scene steps everything, in this order, once per physics step (1 kHz default):
 
     1. the dissipation torque -c (omega . a_hat) a_hat about the apex-contact axis (twin.sim.dissipation),
     2. the arm's servo (twin.sim.arm.Ur10Arm: position servo with effort and speed limits),
     3. p.stepSimulation(),
-    4. the attached simulated IMU (twin.sim.imu.SimImu) with the new state of the object, every k-th step
-       (SceneConfig.imu_feed_rate, 500 Hz: k = 2; samples still come out at the step their t_host falls in).
+    4. the attached IMU (SceneImu) with the new state of the object, every k-th step (SceneConfig.imu_feed_rate,
+       500 Hz: k = 2; samples still come out at the step their t_host falls in).
 
 Speed (issue 3): the per-step work around p.stepSimulation is plain float arithmetic (numpy costs microseconds
 on 3-vectors), and one state query after a step serves both the IMU feed and the next step's damper. The arm
@@ -33,19 +42,21 @@ from __future__ import annotations
 
 import dataclasses
 import math
-import os
-import tempfile
 from dataclasses import dataclass
 
 import numpy as np
 import pybullet as p
 
-from twin.sim import object_urdf
-from twin.sim.dissipation import AxisDamper, rim_lowest_point
 from twin.model.geometry import load_preset
 from twin.model.kinematics import ConeKinematics, Configuration, euler_from_rotation
-from twin.sim.scene_config import SceneConfig
 from twin.model.ur10 import ik_nearest
+from twin.sim import object_urdf
+from twin.sim.dissipation import AxisDamper, rim_lowest_point
+from twin.sim.frames import link_frame_world, matrix_to_quat, quat_to_matrix
+from twin.sim.holders import Holder, HolderSite, cage_clearance, make_holder
+from twin.sim.imu import SimImu
+from twin.sim.scene_config import SceneConfig
+from twin.sim.scene_imu import SceneImu
 
 
 @dataclass(frozen=True)
@@ -66,57 +77,6 @@ class ObjectState:
     contact_gap: float  # its height above the plane it rolls on (z = rim_floor_offset), m (negative: sunk)
     slip_velocity: np.ndarray  # horizontal velocity of the object's material point at the contact, m/s
     in_contact: bool  # PyBullet reports at least one rim-floor contact point
-
-
-def _quat_to_matrix(q) -> np.ndarray:
-    return np.array(p.getMatrixFromQuaternion(q)).reshape(3, 3)
-
-
-def _matrix_to_quat(r: np.ndarray) -> tuple[float, float, float, float]:
-    """(x, y, z, w) of a rotation matrix (Shepperd's method)."""
-    r = np.asarray(r, dtype=float)
-    tr = r[0, 0] + r[1, 1] + r[2, 2]
-    if tr > 0:
-        s = math.sqrt(tr + 1.0) * 2
-        w, x, y, z = 0.25 * s, (r[2, 1] - r[1, 2]) / s, (r[0, 2] - r[2, 0]) / s, (r[1, 0] - r[0, 1]) / s
-    elif r[0, 0] > r[1, 1] and r[0, 0] > r[2, 2]:
-        s = math.sqrt(1.0 + r[0, 0] - r[1, 1] - r[2, 2]) * 2
-        w, x, y, z = (r[2, 1] - r[1, 2]) / s, 0.25 * s, (r[0, 1] + r[1, 0]) / s, (r[0, 2] + r[2, 0]) / s
-    elif r[1, 1] > r[2, 2]:
-        s = math.sqrt(1.0 + r[1, 1] - r[0, 0] - r[2, 2]) * 2
-        w, x, y, z = (r[0, 2] - r[2, 0]) / s, (r[0, 1] + r[1, 0]) / s, 0.25 * s, (r[1, 2] + r[2, 1]) / s
-    else:
-        s = math.sqrt(1.0 + r[2, 2] - r[0, 0] - r[1, 1]) * 2
-        w, x, y, z = (r[1, 0] - r[0, 1]) / s, (r[0, 2] + r[2, 0]) / s, (r[1, 2] + r[2, 1]) / s, 0.25 * s
-    n = math.sqrt(w * w + x * x + y * y + z * z)
-    return (x / n, y / n, z / n, w / n)
-
-
-def _write_temp(text: str) -> str:
-    fd, path = tempfile.mkstemp(suffix=".urdf", prefix="rockwalk_")
-    with os.fdopen(fd, "w") as fh:
-        fh.write(text)
-    return path
-
-
-def _arm_with_cage(cage_text: str, arm_file: str = "ur10.urdf") -> str:
-    """The arm URDF with the cage end-effector's link appended as a fixed child of tool0 (identity origin: the
-    cage link frame is tool0)."""
-    import re
-
-    import urdf
-
-    with open(urdf.path(arm_file)) as fh:
-        arm = fh.read()
-    link = re.search(r"<link name=\"cage\">.*?</link>", cage_text, re.S)
-    materials = re.findall(r"<material name=\"[^\"]+\"><color [^>]*/></material>", cage_text)
-    if link is None or "</robot>" not in arm:
-        raise RuntimeError("could not combine the arm and cage URDFs")
-    joint = ('  <joint name="tool0-cage" type="fixed">\n    <parent link="tool0"/>\n    <child link="cage"/>\n'
-             '    <origin xyz="0 0 0" rpy="0 0 0"/>\n  </joint>\n')
-    extra = "".join("  " + m + "\n" for m in materials) + "  " + link.group(0) + "\n" + joint
-    i = arm.rindex("</robot>")
-    return arm[:i] + extra + arm[i:]
 
 
 class _SceneArm:
@@ -154,13 +114,40 @@ class Scene:
     """The twin's world. See the module docstring. Use as a context manager or call close()."""
 
     def __init__(self, config: SceneConfig | None = None):
-        from twin.sim.arm import Ur10Arm  # engineer A's arm
+        from twin.sim.arm import Ur10Arm
 
         self.config = cfg = config or SceneConfig()
         self.preset = load_preset(cfg.preset)
         self.geometry = self.preset.geometry
         self.kin = ConeKinematics(self.geometry, cfg.ab)
         self.time_step = cfg.time_step
+        #: what holds the apex A on tool0 (twin.sim.holders: a Cage or a Pivot); built with the scene
+        self.holder: Holder = make_holder(cfg)
+        self.damper = AxisDamper(cfg.damping)
+        #: the rim circle (body z = 0, radius R) rolls on this plane: PyBullet's rounded cylinder edge
+        self.rim_floor_offset = object_urdf.IMPLICIT_CYLINDER_ROUNDING
+        # PyBullet body ids and the arm, set by _build
+        self.floor: int = -1
+        self.pedestal: int | None = None  # None: no pedestal (SceneConfig.pedestal, or the base on the floor)
+        self.object: int = -1
+        self._arm = None  # twin.sim.arm.Ur10Arm
+        self.arm: _SceneArm | None = None  # the arm as a SimulatedArm that steps the whole scene
+        self._tool_link = -1
+        self.floor_filtered_links: tuple[str, ...] = ()  # arm links without a floor pair (_filter_collisions)
+        # the object's mass properties as the engine holds them (set by _build_object)
+        self.mass = math.nan
+        self._com_b = np.zeros(3)  # centre of mass in the body frame
+        self._r_bi = np.eye(3)  # body-from-inertial rotation
+        self._inertia_diag = np.zeros(3)
+        self._apex_b = self.kin.apex_body
+        self.rest_cage_gap = float("nan")  # rod-ring distance left by the last reset_rest (cage only), m
+        self.imu: SceneImu | None = None  # the attached IMU (attach_imu)
+        self.time = 0.0
+        self._steps = 0
+        # per-step math in plain floats, in PyBullet's base (centre-of-mass principal) frame (_prepare_step_math)
+        self._apex_i = self._centre_i = self._n_i = self._x_i = (0.0, 0.0, 0.0)
+        self._state_step = -1  # self._steps at which _state was queried (-1: none valid)
+        self._state = None
         self._closed = True
         self.client = p.connect(p.GUI if cfg.gui else p.DIRECT)
         if self.client < 0:
@@ -174,146 +161,92 @@ class Scene:
 
     # ---- construction ---------------------------------------------------------------------------------
     def _build(self, arm_cls) -> None:
+        self._set_up_engine()
+        self._build_floor()
+        self._build_pedestal()
+        self._build_arm(arm_cls)
+        self._build_object()
+        self.holder.attach(HolderSite(
+            client=self.client, arm=self._arm, tool_link=self._tool_link, object=self.object,
+            apex_com=tuple(self._body_point_in_com_frame(self._apex_b).tolist()), com_body=self._com_b,
+            weight=self.mass * self.config.gravity, rod_direction=self.geometry.rod_direction,
+            rod_diameter=self.geometry.rod_diameter))
+        self._filter_collisions()
+        self._prepare_step_math()
+
+    def _set_up_engine(self) -> None:
         cfg, c = self.config, self.client
         p.resetSimulation(physicsClientId=c)
         p.setGravity(0, 0, -cfg.gravity, physicsClientId=c)
         p.setPhysicsEngineParameter(fixedTimeStep=cfg.time_step, numSolverIterations=cfg.solver_iterations,
-                                    numSubSteps=0, contactERP=cfg.contact_erp, contactSlop=0.0, deterministicOverlappingPairs=1,
-                                    physicsClientId=c)
+                                    numSubSteps=0, contactERP=cfg.contact_erp, contactSlop=0.0,
+                                    deterministicOverlappingPairs=1, physicsClientId=c)
         if cfg.gui:
             p.configureDebugVisualizer(p.COV_ENABLE_GUI, 0, physicsClientId=c)
-        # floor: an infinite plane, z = 0
+
+    def _build_floor(self) -> None:
+        """An infinite plane, z = 0."""
+        cfg, c = self.config, self.client
         plane = p.createCollisionShape(p.GEOM_PLANE, physicsClientId=c)
         self.floor = p.createMultiBody(0, plane, physicsClientId=c)
         p.changeDynamics(self.floor, -1, lateralFriction=cfg.floor_friction, restitution=0.0, rollingFriction=0.0,
                          spinningFriction=0.0, physicsClientId=c)
-        # pedestal under the arm
+
+    def _build_pedestal(self) -> None:
+        """A box under the arm's base, from the floor up (none if the base sits within 1 cm of the floor)."""
+        cfg, c = self.config, self.client
         bx, by, bz = (float(v) for v in cfg.arm_base_position)
-        self.pedestal = None
         if cfg.pedestal and bz > 0.01:
             half = [0.15, 0.15, bz / 2]
             col = p.createCollisionShape(p.GEOM_BOX, halfExtents=half, physicsClientId=c)
             vis = p.createVisualShape(p.GEOM_BOX, halfExtents=half, rgbaColor=[0.3, 0.3, 0.3, 1], physicsClientId=c)
             self.pedestal = p.createMultiBody(0, col, vis, basePosition=[bx, by, bz / 2], physicsClientId=c)
-        # the arm
-        self._arm_urdf = None
-        if cfg.holder == "cage" and cfg.cage_mount == "link":
-            # friction as written in the object URDF; set again from the engine's value once the object is loaded
-            rod_friction = object_urdf.ObjectUrdfOptions().lateral_friction
-            ring_friction = cfg.cage_friction / rod_friction if rod_friction > 0 else 0.0  # PyBullet multiplies
-            cage_text = object_urdf.end_effector_urdf(
-                cfg.cage_hole_diameter, cfg.cage_standoff, cfg.cage_capsules, cfg.cage_thickness, cfg.cage_mass,
-                lateral_friction=ring_friction, contact_stiffness=cfg.cage_contact_stiffness,
-                contact_damping=cfg.cage_contact_damping)
-            self._arm_urdf = _write_temp(_arm_with_cage(cage_text))
-        try:
-            self._arm = arm_cls(c, (bx, by, bz), cfg.arm_base_yaw, cfg.time_step,
-                                **({} if self._arm_urdf is None else {"urdf_file": self._arm_urdf}))
-        finally:
-            if self._arm_urdf is not None:
-                os.unlink(self._arm_urdf)
+
+    def _build_arm(self, arm_cls) -> None:
+        """The UR10 at SceneConfig's base pose: the stock URDF, or the holder's (the cage as a link of tool0)."""
+        cfg, c = self.config, self.client
+        base = tuple(float(v) for v in cfg.arm_base_position)
+        text = self.holder.arm_urdf()
+        if text is None:
+            self._arm = arm_cls(c, base, cfg.arm_base_yaw, cfg.time_step)
+        else:
+            with object_urdf.urdf_file(text) as path:
+                self._arm = arm_cls(c, base, cfg.arm_base_yaw, cfg.time_step, urdf_file=path)
         self.arm = _SceneArm(self, self._arm)
         self._tool_link = self._arm.link_index("tool0")
-        if self.pedestal is not None:
-            for link in range(-1, p.getNumJoints(self._arm.body, physicsClientId=c)):
-                p.setCollisionFilterPair(self.pedestal, self._arm.body, -1, link, 0, physicsClientId=c)
-        # the object
-        path = _write_temp(object_urdf.object_urdf(self.preset))
-        try:
+
+    def _build_object(self) -> None:
+        """The rocking object (twin.sim.object_urdf) and its mass properties as the engine holds them."""
+        c = self.client
+        with object_urdf.urdf_file(object_urdf.object_urdf(self.preset)) as path:
             self.object = p.loadURDF(path, flags=p.URDF_USE_IMPLICIT_CYLINDER | p.URDF_USE_INERTIA_FROM_FILE,
                                      physicsClientId=c)
-        finally:
-            os.unlink(path)
         p.changeDynamics(self.object, -1, linearDamping=0.0, angularDamping=0.0, restitution=0.0,
                          rollingFriction=0.0, spinningFriction=0.0, physicsClientId=c)
         info = p.getDynamicsInfo(self.object, -1, physicsClientId=c)
         self.mass = float(info[0])
-        self._com_b = np.array(info[3], dtype=float)  # COM in the body frame
-        self._r_bi = _quat_to_matrix(info[4])  # body-from-inertial rotation
+        self._com_b = np.array(info[3], dtype=float)
+        self._r_bi = quat_to_matrix(info[4])
         self._inertia_diag = np.array(info[2], dtype=float)
-        self._apex_b = self.kin.apex_body
-        #: the rim circle (body z = 0, radius R) rolls on this plane: PyBullet's rounded cylinder edge
-        self.rim_floor_offset = object_urdf.IMPLICIT_CYLINDER_ROUNDING
-        # the holder
-        self.cage = None  # body id holding the cage: its own body ("constraint") or the arm ("link")
-        self.cage_link = None  # the cage's link index in that body (-1: base)
-        self.cage_constraint = None
-        self.pivot = None
-        self._standoff = cfg.cage_standoff
-        if cfg.holder == "cage" and cfg.cage_mount == "link":
-            # the cage is a fixed child link of tool0 inside the arm's multibody: no extra body, no constraint;
-            # the arm does not collide with itself (no URDF_USE_SELF_COLLISION), the pedestal filter covers it
-            self.cage = self._arm.body
-            self.cage_link = self._arm.link_index("cage")
-            rod_friction = float(p.getDynamicsInfo(self.object, -1, physicsClientId=c)[1])
-            ring_friction = cfg.cage_friction / rod_friction if rod_friction > 0 else 0.0  # PyBullet multiplies
-            p.changeDynamics(self.cage, self.cage_link, linearDamping=0.0, angularDamping=0.0, restitution=0.0,
-                             lateralFriction=ring_friction, rollingFriction=0.0, spinningFriction=0.0,
-                             physicsClientId=c, **self._cage_stiffness())
-        elif cfg.holder == "cage":
-            rod_friction = float(p.getDynamicsInfo(self.object, -1, physicsClientId=c)[1])
-            ring_friction = cfg.cage_friction / rod_friction if rod_friction > 0 else 0.0  # PyBullet multiplies
-            path = _write_temp(object_urdf.end_effector_urdf(
-                cfg.cage_hole_diameter, cfg.cage_standoff, cfg.cage_capsules, cfg.cage_thickness, cfg.cage_mass,
-                lateral_friction=ring_friction, contact_stiffness=cfg.cage_contact_stiffness,
-                contact_damping=cfg.cage_contact_damping))
-            try:
-                self.cage = p.loadURDF(path, flags=p.URDF_USE_IMPLICIT_CYLINDER | p.URDF_USE_INERTIA_FROM_FILE,
-                                       physicsClientId=c)
-            finally:
-                os.unlink(path)
-            self.cage_link = -1
-            # the rod-ring pair: friction cfg.cage_friction, a stiff contact with its own ERP (the floor keeps
-            # contact_erp), no rolling/spinning friction (they lock the rod: SceneConfig), restitution 0
-            p.changeDynamics(self.cage, -1, linearDamping=0.0, angularDamping=0.0, restitution=0.0,
-                             lateralFriction=ring_friction, rollingFriction=0.0, spinningFriction=0.0,
-                             physicsClientId=c, **self._cage_stiffness())
-            cinfo = p.getDynamicsInfo(self.cage, -1, physicsClientId=c)
-            self._cage_com = np.array(cinfo[3], dtype=float)
-            for link in range(-1, p.getNumJoints(self._arm.body, physicsClientId=c)):
-                p.setCollisionFilterPair(self.cage, self._arm.body, -1, link, 0, physicsClientId=c)
-            if self.pedestal is not None:
-                p.setCollisionFilterPair(self.cage, self.pedestal, -1, -1, 0, physicsClientId=c)
-            self.cage_constraint = p.createConstraint(
-                self._arm.body, self._tool_link, self.cage, -1, p.JOINT_FIXED, [0, 0, 0],
-                parentFramePosition=self._tool_link_point_in_com_frame(np.zeros(3)),
-                childFramePosition=(-self._cage_com).tolist(),
-                parentFrameOrientation=self._tool_link_orientation_in_com_frame(),
-                physicsClientId=c)
-            p.changeConstraint(self.cage_constraint, maxForce=1e5, physicsClientId=c)
-        else:
-            self.pivot = p.createConstraint(
-                self._arm.body, self._tool_link, self.object, -1, p.JOINT_POINT2POINT, [0, 0, 0],
-                parentFramePosition=self._tool_link_point_in_com_frame(np.array([0.0, 0.0, cfg.cage_standoff])),
-                childFramePosition=self._body_point_in_com_frame(self._apex_b).tolist(),
-                physicsClientId=c)
-            p.changeConstraint(self.pivot, maxForce=1e5, physicsClientId=c)
-        self.floor_filtered_links = self._filter_unreachable_floor_pairs() if cfg.floor_filter else ()
-        self.damper = AxisDamper(cfg.damping)
-        self.rest_cage_gap = float("nan")  # rod-ring distance left by the last reset_rest (cage only), m
-        self.imu = None
-        self.imu_samples: list = []
-        self.time = 0.0
-        self._steps = 0
-        self._prev_sensor_v = None  # (time, sensor-point velocity) of the last IMU feed
-        # per-step math in plain floats, in PyBullet's base (centre-of-mass principal) frame: x_world = com +
-        # R_wi x_i. Body-frame points and axes are converted once here.
+
+    def _filter_collisions(self) -> None:
+        """The arm never touches the pedestal it stands on, the holder filters its own pairs, and the arm links
+        that cannot reach the floor lose their floor pair (SceneConfig.floor_filter)."""
+        c, arm = self.client, self._arm.body
+        if self.pedestal is not None:
+            for link in range(-1, p.getNumJoints(arm, physicsClientId=c)):
+                p.setCollisionFilterPair(self.pedestal, arm, -1, link, 0, physicsClientId=c)
+        self.holder.filter_collisions(self.pedestal)
+        self.floor_filtered_links = self._filter_unreachable_floor_pairs() if self.config.floor_filter else ()
+
+    def _prepare_step_math(self) -> None:
+        """Body-frame points and axes the per-step damper needs, once, in PyBullet's base (centre-of-mass
+        principal) frame: x_world = com + R_wi x_i."""
         r_ib = self._r_bi.T  # inertial-from-body
-        self._m_ib = r_ib.tolist()  # R_wb = R_wi @ r_ib
         self._apex_i = (r_ib @ (self._apex_b - self._com_b)).tolist()
         self._centre_i = (r_ib @ (-self._com_b)).tolist()  # the disk centre (body origin)
         self._n_i = r_ib[:, 2].tolist()  # body z (the base normal)
         self._x_i = r_ib[:, 0].tolist()  # body x
-        self._state_step = -1  # self._steps at which _state was queried (-1: none valid)
-        self._state = None
-        self._imu_every = 1
-        self._imu_next = 0
-
-    def _cage_stiffness(self) -> dict:
-        cfg = self.config
-        if cfg.cage_contact_stiffness > 0:
-            return dict(contactStiffness=cfg.cage_contact_stiffness, contactDamping=cfg.cage_contact_damping)
-        return {}
 
     def _filter_unreachable_floor_pairs(self) -> tuple[str, ...]:
         """Switch off the arm-link / floor pairs that cannot touch whatever the joints do; returns those links.
@@ -340,83 +273,46 @@ class Scene:
                 out.append(name)
         return tuple(out)
 
-    def _tool_link_point_in_com_frame(self, point_link: np.ndarray) -> list[float]:
-        """A point given in the tool0 link frame, expressed in that link's centre-of-mass frame (PyBullet's
-        constraint frames are in the COM frame)."""
-        info = p.getDynamicsInfo(self._arm.body, self._tool_link, physicsClientId=self.client)
-        pos, r = np.array(info[3]), _quat_to_matrix(info[4])
-        return (r.T @ (np.asarray(point_link) - pos)).tolist()
-
-    def _tool_link_orientation_in_com_frame(self) -> tuple[float, ...]:
-        info = p.getDynamicsInfo(self._arm.body, self._tool_link, physicsClientId=self.client)
-        return _matrix_to_quat(_quat_to_matrix(info[4]).T)
-
     def _body_point_in_com_frame(self, point_body: np.ndarray) -> np.ndarray:
         return self._r_bi.T @ (np.asarray(point_body, dtype=float) - self._com_b)
 
     # ---- poses --------------------------------------------------------------------------------------------
     def tool_pose_for(self, apex_world, rotation) -> np.ndarray:
-        """World pose (4x4) of tool0 that puts the hole centre at `apex_world` with the hole axis (tool x) along
-        the rod, and tool z (the bar from the flange) perpendicular to the rod, pointing away from the arm."""
-        a = np.asarray(apex_world, dtype=float)
+        """World pose (4x4) of tool0 that puts the holder's centre (hole centre or pivot point) at `apex_world`
+        for the object's orientation `rotation` (Holder.tool_pose_for: hole axis along the rod, the bar from the
+        flange perpendicular to it, pointing away from the arm)."""
         u = np.asarray(rotation, dtype=float) @ self.geometry.rod_direction
-        base = np.asarray(self.config.arm_base_position, dtype=float)
-        out = a - base
-        out[2] = 0.0
-        z = out - (out @ u) * u
-        if np.linalg.norm(z) < 1e-6:
-            raise ValueError("the rod points at the arm base: no tool orientation")
-        z /= np.linalg.norm(z)
-        y = np.cross(z, u)
-        t = np.eye(4)
-        t[:3, 0], t[:3, 1], t[:3, 2] = u, y, z
-        t[:3, 3] = a - self._standoff * z
-        return t
+        return self.holder.tool_pose_for(apex_world, u, self.config.arm_base_position)
 
     def set_object_pose(self, rotation, position, linear_velocity=(0, 0, 0), angular_velocity=(0, 0, 0)) -> None:
         """Place the object's body frame (rotation world-from-body, origin `position`)."""
         r = np.asarray(rotation, dtype=float)
         com = np.asarray(position, dtype=float) + r @ self._com_b
-        p.resetBasePositionAndOrientation(self.object, com.tolist(), _matrix_to_quat(r @ self._r_bi),
+        p.resetBasePositionAndOrientation(self.object, com.tolist(), matrix_to_quat(r @ self._r_bi),
                                           physicsClientId=self.client)
         p.resetBaseVelocity(self.object, list(linear_velocity), list(angular_velocity), physicsClientId=self.client)
-        self._prev_sensor_v = None
+        if self.imu is not None:
+            self.imu._restart_motion()
         self._state_step = -1
 
     def reset_rest(self, apex_world, phi: float = 0.0, heading: float = 0.0, *, q_ref=None) -> Configuration:
         """Object at rest at the configuration with the apex at `apex_world`, rocking angle phi and contact->apex
-        heading (rad from +x), rim on the floor; the arm's joints at the IK solution holding the cage there."""
+        heading (rad from +x), rim on the floor; the arm's joints at the IK solution (nearest q_ref, default the
+        current joints) where the holder holds it there (Holder.place_at_rest; the cage's rod-ring gap it leaves
+        in rest_cage_gap)."""
         apex = np.asarray(apex_world, dtype=float).reshape(3)
         up = np.array([0.0, 0.0, self.rim_floor_offset])
         conf = self.kin.rest_configuration(apex - up, phi, heading)  # the rim circle rolls on z = offset
         conf = dataclasses.replace(conf, disk_centre=conf.disk_centre + up, apex=conf.apex + up,
                                    contact=conf.contact + up)
         self.set_object_pose(conf.rotation, conf.disk_centre)
-        if self.cage is None:
-            q = self.ik_world(self.tool_pose_for(conf.apex, conf.rotation), q_ref)
+
+        def hold_at(point) -> None:  # the holder's centre at `point`, joints at rest there
+            q = self.ik_world(self.tool_pose_for(point, conf.rotation), q_ref)
             self._arm.reset_joints(q)
             self._arm.set_joint_targets(q)
-        else:
-            # the rod leans on the ring: put the ring's edge where the rod already presses it, so nothing drops.
-            # The ring is a polygon of cylinders, so the edge's distance in that direction is measured (closest
-            # points rod-cage) and corrected, a few times.
-            f = self._holding_force_direction(conf)
-            offset = self.cage_clearance
-            for _ in range(4):
-                q = self.ik_world(self.tool_pose_for(conf.apex + offset * f, conf.rotation), q_ref)
-                self._arm.reset_joints(q)
-                self._arm.set_joint_targets(q)
-                if self.cage_constraint is not None:
-                    self._place_cage()
-                cps = p.getClosestPoints(self.object, self.cage, 0.01, linkIndexB=self.cage_link,
-                                         physicsClientId=self.client)
-                if not cps:
-                    break
-                gap = min(cp[8] for cp in cps)
-                if abs(gap) < 1e-6:
-                    break
-                offset += gap
-            self.rest_cage_gap = gap if cps else float("nan")
+
+        self.rest_cage_gap = self.holder.place_at_rest(conf, hold_at)
         # let the broadphase and narrowphase see the new contacts before the first step (otherwise the object
         # falls freely for 2 steps: 10 um of sink and a 10 mm/s slip spike, measured)
         p.performCollisionDetection(physicsClientId=self.client)
@@ -424,26 +320,9 @@ class Scene:
 
     @property
     def cage_clearance(self) -> float:
-        """How far the rod axis can move from the hole's centre: (hole - rod diameter) / 2, m."""
-        return 0.5 * (self.config.cage_hole_diameter - self.geometry.rod_diameter)
-
-    def _holding_force_direction(self, conf: Configuration) -> np.ndarray:
-        """Unit direction of the force the holder must apply at A, perpendicular to the rod, for the object to
-        be in static equilibrium with the floor contact at G (moments about G; least squares)."""
-        u = conf.rotation @ self.geometry.rod_direction
-        com = conf.disk_centre + conf.rotation @ self._com_b
-        m_g = np.cross(com - conf.contact, np.array([0.0, 0.0, -self.mass * self.config.gravity]))
-        e1 = np.cross(u, [0.0, 0.0, 1.0])
-        e1 /= np.linalg.norm(e1)
-        e2 = np.cross(u, e1)
-        r = conf.apex - conf.contact
-        basis = np.column_stack([np.cross(r, e1), np.cross(r, e2)])
-        coef, *_ = np.linalg.lstsq(basis, -m_g, rcond=None)
-        f = coef[0] * e1 + coef[1] * e2
-        n = float(np.linalg.norm(f))
-        if n < 1e-12:
-            return np.zeros(3)
-        return f / n
+        """How far the rod axis can move from the hole's centre: (hole - rod diameter) / 2, m (SceneConfig's
+        cage, whatever the holder)."""
+        return cage_clearance(self.config, self.geometry.rod_diameter)
 
     def ik_world(self, t_tool_world, q_ref=None) -> np.ndarray:
         """Joint angles putting tool0 at the world pose `t_tool_world` (4x4), the IK branch nearest q_ref
@@ -454,57 +333,18 @@ class Scene:
         return ik_nearest(t_base, np.asarray(q_ref, dtype=float))
 
     def tool_pose_world(self) -> np.ndarray:
-        ls = p.getLinkState(self._arm.body, self._tool_link, computeForwardKinematics=1,
-                            physicsClientId=self.client)
-        t = np.eye(4)
-        t[:3, :3] = _quat_to_matrix(ls[5])
-        t[:3, 3] = ls[4]
-        return t
+        """World pose (4x4) of tool0."""
+        return link_frame_world(self.client, self._arm.body, self._tool_link)
 
     def hole_centre_world(self) -> np.ndarray:
         """Centre of the cage's hole (or the pivot point), world."""
-        t = self.tool_pose_world() if self.cage is None else self._cage_frame()
-        return t[:3, 3] + self._standoff * t[:3, 2]
-
-    def _place_cage(self) -> None:
-        """Put the cage body where its constraint wants it (tool0 pose), at rest (cage_mount "constraint")."""
-        ls = p.getLinkState(self._arm.body, self._tool_link, computeForwardKinematics=1,
-                            physicsClientId=self.client)
-        pos, r = np.array(ls[4]), _quat_to_matrix(ls[5])
-        p.resetBasePositionAndOrientation(self.cage, (pos + r @ self._cage_com).tolist(), ls[5],
-                                          physicsClientId=self.client)
-        p.resetBaseVelocity(self.cage, [0, 0, 0], [0, 0, 0], physicsClientId=self.client)
-
-    def _cage_frame(self) -> np.ndarray:
-        """World pose (4x4) of the cage's frame (the end-effector URDF's link frame: tool0 when held rigidly)."""
-        if self.cage_constraint is not None:
-            pos, q = p.getBasePositionAndOrientation(self.cage, physicsClientId=self.client)
-            r = _quat_to_matrix(q)
-            t = np.eye(4)
-            t[:3, :3] = r
-            t[:3, 3] = np.array(pos) - r @ self._cage_com
-            return t
-        ls = p.getLinkState(self.cage, self.cage_link, computeForwardKinematics=1, physicsClientId=self.client)
-        t = np.eye(4)
-        t[:3, :3] = _quat_to_matrix(ls[5])
-        t[:3, 3] = ls[4]
-        return t
+        return self.holder.centre_world()
 
     def rod_offset_in_cage(self) -> float:
-        """Distance of the rod axis from the hole centre, measured in the hole's plane, m. The rod is caged
-        while this is <= (hole diameter - rod diameter) / 2."""
-        t = self._cage_frame() if self.cage is not None else self.tool_pose_world()
-        centre = t[:3, 3] + self._standoff * t[:3, 2]
-        n = t[:3, 0]  # hole axis
+        """Distance of the rod axis from the hole centre (or the pivot point), measured in the hole's plane, m.
+        The rod is caged while this is <= cage_clearance."""
         pos, r = self._body_pose()
-        b = pos + r @ self.geometry.b_body
-        u = r @ self.geometry.rod_direction
-        denom = float(u @ n)
-        if abs(denom) < 1e-9:
-            return math.inf
-        s = float((centre - b) @ n) / denom
-        x = b + s * u
-        return float(np.linalg.norm(x - centre))
+        return self.holder.rod_offset(pos + r @ self.geometry.b_body, r @ self.geometry.rod_direction)
 
     # ---- stepping -----------------------------------------------------------------------------------------
     def step(self) -> None:
@@ -525,11 +365,7 @@ class Scene:
         self.time = self._steps * self.time_step
         imu = self.imu
         if imu is not None:
-            if self._steps >= self._imu_next:
-                self._imu_next = self._steps + self._imu_every
-                self._update_imu()
-            elif imu.next_delivery_time <= self.time + 1e-9 * max(1.0, self.time):
-                self.imu_samples.extend(imu.deliver(self.time))
+            imu._on_step(self._steps, self.time)
 
     def step_for(self, duration: float) -> None:
         if not (math.isfinite(duration) and duration >= 0):
@@ -582,42 +418,25 @@ class Scene:
         return (f * gx, f * gy, f * gz)
 
     # ---- IMU ----------------------------------------------------------------------------------------------
-    def attach_imu(self, imu) -> None:
-        """Feed `imu` (twin.sim.imu.SimImu) from now on at SceneConfig.imu_feed_rate (every k-th physics step;
-        samples still come out at the physics step their t_host falls in); they gather in imu_samples."""
+    def attach_imu(self, sensor: SimImu) -> SceneImu:
+        """Fix `sensor` to the object (at its SimImuConfig.mount_position, body frame) and feed it from now on at
+        SceneConfig.imu_feed_rate; returns it as a SceneImu, the twin.robot.interfaces.Imu its samples are read
+        from (twin.sim.scene_imu: ordering, delivery at the physics step their t_host falls in, read() None when
+        nothing is delivered). A later attach_imu replaces it (the earlier one is no longer fed)."""
+        if not isinstance(sensor, SimImu):
+            raise TypeError(f"attach_imu takes a twin.sim.imu.SimImu, got {type(sensor).__name__}")
+        if self._closed:
+            raise RuntimeError("scene is closed")
+        imu = SceneImu(sensor, feed_steps=self.config.imu_feed_steps, com_body=self._com_b,
+                       r_body_inertial=self._r_bi, state=self._query_state)
         self.imu = imu
-        self._imu_arm_i = (self._r_bi.T @ (np.asarray(imu.config.mount_position, dtype=float)
-                                           - self._com_b)).tolist()
-        self._prev_sensor_v = None
-        self._imu_every = self.config.imu_feed_steps
-        self._imu_next = self._steps + self._imu_every
-        self._update_imu()
-
-    def _update_imu(self) -> None:
-        com, (r0, r1, r2), v, w = self._query_state()
-        (m00, m01, m02), (m10, m11, m12), (m20, m21, m22) = self._m_ib  # R_wb = R_wi @ m (unrolled)
-        rows = [[r[0] * m00 + r[1] * m10 + r[2] * m20, r[0] * m01 + r[1] * m11 + r[2] * m21,
-                 r[0] * m02 + r[1] * m12 + r[2] * m22] for r in (r0, r1, r2)]
-        ax, ay, az = self._imu_arm_i
-        dx = r0[0] * ax + r0[1] * ay + r0[2] * az  # sensor point minus COM, world
-        dy = r1[0] * ax + r1[1] * ay + r1[2] * az
-        dz = r2[0] * ax + r2[1] * ay + r2[2] * az
-        vs = (v[0] + w[1] * dz - w[2] * dy, v[1] + w[2] * dx - w[0] * dz, v[2] + w[0] * dy - w[1] * dx)
-        t = self.time
-        prev = self._prev_sensor_v
-        if prev is None or t <= prev[0]:
-            acc = (0.0, 0.0, 0.0)
-        else:  # mean acceleration of the sensor point since the last feed
-            h = t - prev[0]
-            pv = prev[1]
-            acc = ((vs[0] - pv[0]) / h, (vs[1] - pv[1]) / h, (vs[2] - pv[2]) / h)
-        self._prev_sensor_v = (t, vs)
-        self.imu_samples.extend(self.imu.update_rows(t, rows, w, acc))
+        imu._start(self._steps, self.time)
+        return imu
 
     # ---- state --------------------------------------------------------------------------------------------
     def _body_pose(self) -> tuple[np.ndarray, np.ndarray]:
         pos, q = p.getBasePositionAndOrientation(self.object, physicsClientId=self.client)
-        r = _quat_to_matrix(q) @ self._r_bi.T
+        r = quat_to_matrix(q) @ self._r_bi.T
         return np.array(pos) - r @ self._com_b, r
 
     def euler(self) -> tuple[float, float, float]:
@@ -649,7 +468,7 @@ class Scene:
         pos, q = p.getBasePositionAndOrientation(self.object, physicsClientId=self.client)
         v, w = p.getBaseVelocity(self.object, physicsClientId=self.client)
         v, w = np.array(v), np.array(w)
-        ri = _quat_to_matrix(q)
+        ri = quat_to_matrix(q)
         iw = ri @ np.diag(self._inertia_diag) @ ri.T
         return 0.5 * self.mass * float(v @ v) + 0.5 * float(w @ iw @ w) + self.mass * self.config.gravity * pos[2]
 

@@ -4,6 +4,7 @@ SI units and radians. The shipped default is twin/presets/scene_default.toml (id
 """
 from __future__ import annotations
 
+import enum
 import math
 from dataclasses import dataclass, replace
 from pathlib import Path
@@ -13,8 +14,19 @@ from twin.sim.dissipation import DEFAULT_DAMPING
 
 DEFAULT_SCENE_FILE = Path(__file__).resolve().parents[1] / "presets" / "scene_default.toml"
 
-HOLDERS = ("cage", "pivot")
-CAGE_MOUNTS = ("constraint", "link")
+
+class HolderKind(enum.StrEnum):
+    """What holds the apex A on tool0 (twin.sim.holders): the caging plate or an ideal ball joint."""
+
+    CAGE = "cage"  # a plate with a hole around the rod (the paper's end effector, docs/sources.md s2)
+    PIVOT = "pivot"  # an ideal ball joint between tool0 and A (a loss-free reference)
+
+
+class CageMount(enum.StrEnum):
+    """How the cage is held on tool0 (SceneConfig.cage_mount)."""
+
+    LINK = "link"  # a fixed child link of tool0 in the arm's multibody
+    CONSTRAINT = "constraint"  # its own body on a fixed constraint to tool0
 
 
 @dataclass(frozen=True)
@@ -22,7 +34,9 @@ class SceneConfig:
     # the object and where it is held
     preset: str = "cad_1p04kg"  # twin.model.geometry preset name (or a preset TOML path)
     ab: float = 1.35  # grip point A: distance from B along the rod, m (Table I row 1)
-    holder: str = "cage"  # "cage": plate with a hole around the rod; "pivot": ideal ball joint tool-A
+    # HolderKind (the TOML strings "cage" / "pivot" are converted): "cage": plate with a hole around the rod;
+    # "pivot": ideal ball joint tool-A
+    holder: HolderKind = HolderKind.CAGE
     damping: float = DEFAULT_DAMPING  # c of twin.sim.dissipation.AxisDamper, N m s/rad (0 = loss-free)
     # physics
     time_step: float = 0.001  # s (1 kHz)
@@ -49,7 +63,7 @@ class SceneConfig:
     # its cage losses do not depend on the solver's iterations or contact-row order and sit closer to the 2 kHz
     # and ideal-pivot figures) or "constraint" (its own body, a fixed constraint to tool0: the same rigid
     # attachment, but its cage losses rise with the iterations: unconverged; benchmarks/bench_twin.py --cage-table)
-    cage_mount: str = "link"
+    cage_mount: CageMount = CageMount.LINK  # CageMount; the TOML strings "link" / "constraint" are converted
     # the rod-ring contact pair (the floor keeps contact_erp): Coulomb friction of the pair (dry steel on steel,
     # static, handbook 0.5-0.8; with 0.6 the rod slides round the ring at the extremes and hits the polygon's
     # corners: 2-8 % lost in one swing), and a stiff contact (ERP 0.2, CFM 2e-4 at 1 kHz; 0.6 N -> 0.6 um) so
@@ -83,10 +97,12 @@ class SceneConfig:
         for name in ("ab", "time_step", "gravity", "cage_hole_diameter", "cage_standoff", "cage_thickness",
                      "cage_mass"):
             pos(name)
-        if self.cage_mount not in CAGE_MOUNTS:
-            raise ValueError(f"cage_mount must be one of {CAGE_MOUNTS}, got {self.cage_mount!r}")
-        if self.holder not in HOLDERS:
-            raise ValueError(f"holder must be one of {HOLDERS}, got {self.holder!r}")
+        for name, kind in (("cage_mount", CageMount), ("holder", HolderKind)):
+            try:  # the TOML's string -> the enum member (a frozen dataclass: set through object)
+                object.__setattr__(self, name, kind(getattr(self, name)))
+            except (ValueError, TypeError):
+                raise ValueError(f"{name} must be one of {tuple(k.value for k in kind)}, "
+                                 f"got {getattr(self, name)!r}") from None
         for name in ("damping", "contact_erp", "floor_friction", "cage_friction", "cage_contact_stiffness",
                      "cage_contact_damping"):
             v = getattr(self, name)
