@@ -22,9 +22,11 @@ What it may rely on:
   more, unlike the serial reader's, which waits until close()).
 - Queue: up to SimImuConfig.buffer unread samples are kept (4096, 41 s at 100 Hz); beyond that the oldest
   are dropped and counted in `overflowed`.
-- close(): the scene stops feeding it and unread samples are discarded; from then on read() returns None and
-  samples() yields nothing (as the serial IMU after close). Closing twice is harmless. Attaching another IMU
-  to the scene stops this one's feed too. Closing the scene ends the feed; what was delivered stays readable.
+- close(): the scene stops feeding it and unread samples are discarded (the sensor is closed); samples() yields
+  nothing from then on, and read() does what the closed sensor's read() does (SimImu.read, which follows the
+  Imu protocol's rule for a closed IMU, as the serial IMU does). Closing twice is harmless.
+  Attaching another IMU to the scene stops this one's feed too. Closing the scene ends the feed; what was
+  delivered stays readable.
 """
 from __future__ import annotations
 
@@ -64,24 +66,23 @@ class SceneImu:
 
     # ---- twin.robot.interfaces.Imu -------------------------------------------------------------------------
     def read(self, timeout: float | None = None) -> ImuSample | None:
-        """The oldest delivered, unread sample; None if there is none (never waits: see the module docstring)."""
+        """The oldest delivered, unread sample; None if there is none (never waits: see the module docstring).
+        After close(): what the closed sensor's read() does (SimImu.read: the protocol's closed behaviour)."""
         if timeout is not None and not (isinstance(timeout, (int, float)) and not isinstance(timeout, bool)
                                         and math.isfinite(timeout) and timeout >= 0):
             raise ValueError(f"timeout must be None or a non-negative number of seconds, got {timeout!r}")
-        if self._closed:
-            return None
         return self.sensor.read()
 
     def samples(self) -> Iterator[ImuSample]:
-        """The delivered, unread samples, oldest first; ends when none are left."""
-        while True:
-            s = self.read()
+        """The delivered, unread samples, oldest first; ends when none are left, or once closed."""
+        while not self._closed:
+            s = self.sensor.read()
             if s is None:
                 return
             yield s
 
     def close(self) -> None:
-        """Stop the feed and discard unread samples."""
+        """Stop the feed and discard unread samples (closes the sensor)."""
         if not self._closed:
             self._closed = True
             self.sensor.close()
