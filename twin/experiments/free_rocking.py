@@ -30,7 +30,7 @@ def measure_period(tilt: float, *, ab: float = 1.35, amplitude: float = math.rad
     from twin.model.geometry import load_preset
     from twin.model.kinematics import euler_from_rotation
     from twin.sim.scene import Scene
-    from twin.sim.scene_config import SceneConfig
+    from twin.sim.scene_config import HolderKind, SceneConfig
     from twin.sim.imu import SimImu, SimImuConfig, quat_to_matrix
 
     if not (math.isfinite(tilt) and math.radians(5) <= tilt <= math.radians(85)):
@@ -108,7 +108,7 @@ def measure_period(tilt: float, *, ab: float = 1.35, amplitude: float = math.rad
         "ab_m": ab,
         "hee_m": hee,
         "amplitude_deg": math.degrees(amplitude),
-        "holder": holder,
+        "holder": str(cfg.holder),
         "damping_Nms_per_rad": cfg.damping,
         "cycles": used,
         "imu_samples": len(samples),
@@ -116,7 +116,7 @@ def measure_period(tilt: float, *, ab: float = 1.35, amplitude: float = math.rad
         "decay_per_rock": float(np.mean(ratios[:4])) if len(ratios) else float("nan"),
         "decay_ratios": [round(float(v), 4) for v in ratios],
         "first_extremes_deg": [round(math.degrees(v), 4) for v in ext[:6]],
-        "max_rod_offset_m": max_rod_offset if holder == "cage" else 0.0,
+        "max_rod_offset_m": max_rod_offset if cfg.holder is HolderKind.CAGE else 0.0,
         "cage_clearance_m": clearance,
         "apex_drift_m": apex_drift,
         "preset": preset,
