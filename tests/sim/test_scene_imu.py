@@ -7,7 +7,7 @@ import time
 
 import pytest
 
-from twin.robot.interfaces import Imu
+from twin.robot.interfaces import Imu, ImuClosed, ImuError
 from twin.sim.imu import SimImu, SimImuConfig
 from twin.sim.scene import Scene
 from twin.sim.scene_config import SceneConfig
@@ -80,32 +80,24 @@ def test_the_queue_keeps_the_newest_samples_and_counts_the_dropped(scene):
     assert got[-1].t_host > scene.time - 0.011  # the newest kept
 
 
-def _outcome(f):
-    """What calling f gives: ("value", its result) or ("raises", the exception's type)."""
-    try:
-        return ("value", f())
-    except Exception as e:  # noqa: BLE001 -- compared, not swallowed
-        return ("raises", type(e))
-
-
-def test_closed_imu_is_no_longer_fed_and_reads_nothing(scene):
-    """After close() nothing more is delivered or handed out: samples() yields nothing, the scene steps on
-    without feeding the sensor, and read() behaves as a closed SimImu's (the Imu protocol's closed rule)."""
+def test_closed_imu_is_no_longer_fed_and_raises_imu_closed(scene):
+    """After close() nothing more is delivered or handed out: read() raises ImuClosed (an ImuError, as the serial
+    IMU's), samples() ends at once, and the scene steps on without feeding the sensor."""
     _rest(scene)
     sensor = SimImu(SimImuConfig(seed=4))
     imu = scene.attach_imu(sensor)
     scene.step_for(0.1)
     assert not imu.closed and sensor.emitted >= 10
     imu.close()  # 10 samples delivered and unread: discarded
-    closed_sensor = SimImu(SimImuConfig(seed=4))
-    closed_sensor.close()
     assert imu.closed and list(imu.samples()) == []
-    out = _outcome(imu.read)
-    assert out == _outcome(closed_sensor.read) and (out[0] == "raises" or out[1] is None), out  # no stale sample
+    with pytest.raises(ImuClosed):
+        imu.read()
+    assert issubclass(ImuClosed, ImuError)
     emitted = sensor.emitted
     scene.step_for(0.1)  # the scene steps on without feeding it
     assert sensor.emitted == emitted and list(imu.samples()) == []
-    assert _outcome(imu.read) == _outcome(closed_sensor.read)
+    with pytest.raises(ImuClosed):
+        imu.read(timeout=0.0)
     imu.close()  # twice: harmless
 
 

@@ -22,9 +22,9 @@ What it may rely on:
   more, unlike the serial reader's, which waits until close()).
 - Queue: up to SimImuConfig.buffer unread samples are kept (4096, 41 s at 100 Hz); beyond that the oldest
   are dropped and counted in `overflowed`.
-- close(): the scene stops feeding it and unread samples are discarded (the sensor is closed); samples() yields
-  nothing from then on, and read() does what the closed sensor's read() does (SimImu.read, which follows the
-  Imu protocol's rule for a closed IMU, as the serial IMU does). Closing twice is harmless.
+- close(): the scene stops feeding it and unread samples are discarded (the sensor is closed); from then on
+  read() raises twin.robot.interfaces.ImuClosed (an ImuError, as the serial IMU's) and samples() ends at once.
+  Closing twice is harmless.
   Attaching another IMU to the scene stops this one's feed too. Closing the scene ends the feed; what was
   delivered stays readable.
 """
@@ -35,7 +35,7 @@ from typing import Callable, Iterator
 
 import numpy as np
 
-from twin.robot.interfaces import ImuSample
+from twin.robot.interfaces import ImuClosed, ImuSample
 from twin.sim.imu import SimImu
 
 
@@ -67,10 +67,12 @@ class SceneImu:
     # ---- twin.robot.interfaces.Imu -------------------------------------------------------------------------
     def read(self, timeout: float | None = None) -> ImuSample | None:
         """The oldest delivered, unread sample; None if there is none (never waits: see the module docstring).
-        After close(): what the closed sensor's read() does (SimImu.read: the protocol's closed behaviour)."""
+        ImuClosed after close()."""
         if timeout is not None and not (isinstance(timeout, (int, float)) and not isinstance(timeout, bool)
                                         and math.isfinite(timeout) and timeout >= 0):
             raise ValueError(f"timeout must be None or a non-negative number of seconds, got {timeout!r}")
+        if self._closed:
+            raise ImuClosed("SceneImu is closed")
         return self.sensor.read()
 
     def samples(self) -> Iterator[ImuSample]:
