@@ -105,8 +105,9 @@ class _SceneImuFeed:
 class World:
     """What happens around the controller between its periods: the hand, injected faults."""
 
-    def __init__(self, scene: Scene, cfg: DryRunConfig, hand: Hand | None, imu: _SceneImuFeed):
+    def __init__(self, scene: Scene, cfg: DryRunConfig, hand: Hand | None, imu: _SceneImuFeed, video=None):
         self.scene, self.cfg, self.hand, self.imu = scene, cfg, hand, imu
+        self.video = video
         self.robot: PyBulletRobot | None = None
         self.events: list[tuple[float, str]] = []
         self._knocked = False
@@ -129,6 +130,8 @@ class World:
             self.robot.trigger_protective_stop()
             self.events.append((t, "protective stop"))
         self.scene.step_for(duration)
+        if self.video is not None:
+            self.video.maybe_capture()
 
     def _knock(self) -> None:
         import pybullet as p
@@ -192,8 +195,9 @@ class DryRunResult:
 
 
 def run_dry(cfg: DryRunConfig, out: str | Path, *, progress: bool = True, gui: bool = False,
-            video=None) -> DryRunResult:
-    """Run the dry run and write the run folder `out` (see the module docstring)."""
+            video: str | Path | None = None, plots: bool = True) -> DryRunResult:
+    """Run the dry run and write the run folder `out` (see the module docstring); `video`: an .mp4 or .gif
+    rendered headless; `plots`: the run folder's PNGs."""
     from twin.runs.summary import summarize
 
     gait = cfg.gait
@@ -223,7 +227,12 @@ def run_dry(cfg: DryRunConfig, out: str | Path, *, progress: bool = True, gui: b
         imu_cfg = dataclasses.replace(cfg.imu, seed=cfg.seed)
         scene.attach_imu(SimImu(imu_cfg))
         imu = _SceneImuFeed(scene)
-        world = World(scene, cfg, hand, imu)
+        recorder = None
+        if video is not None:
+            from twin.sim.video import VideoRecorder
+
+            recorder = VideoRecorder(scene, video)
+        world = World(scene, cfg, hand, imu, recorder)
         base_z = scene_cfg.arm_base_position[2]
         robot = PyBulletRobot(scene.arm, period, step_fn=world.step, safety=SafetyConfig(floor_z=-base_z))
         world.robot = robot
@@ -275,9 +284,25 @@ def run_dry(cfg: DryRunConfig, out: str | Path, *, progress: bool = True, gui: b
             result = ctl.result
             sim_s = scene.time
             wall = time.perf_counter() - wall0
+            writer.flush()
             summary = summarize(writer.path, result, gait, prediction=prediction, wall_s=wall, sim_s=sim_s,
                                 start_xy=start_xy, preset=scene_cfg.preset)
+            if recorder is not None:
+                recorder.close()
+                summary["video"] = str(video)
+                summary["video_frames"] = recorder.frames
             writer.close(summary)
+    if plots:
+        from twin.model.geometry import load_preset
+        from twin.model.planner import GaitPlanner, GaitSpec
+        from twin.runs.plots import plot_run
+
+        ideal = None
+        if gait.kind == "regulated" or gait.kind == "paper":
+            ideal = GaitPlanner(load_preset(scene_cfg.preset).geometry).plan(GaitSpec(
+                ab=gait.ab, hee=gait.hee, rock=gait.rock, steps=gait.steps, heading=gait.heading,
+                start=tuple(start_xy)))
+        plot_run(out, ideal=ideal, predicted=prediction)
     return DryRunResult(out=Path(out), controller=result, summary=summary, wall_s=wall, sim_s=sim_s)
 
 

@@ -45,7 +45,7 @@ from twin.estimation.estimator import EstimatorConfig, RockingEstimate, RockingE
 from twin.estimation.mount import MountConfig
 from twin.estimation.zero_velocity import (ThresholdConfig, ThresholdTrigger, ZeroVelocityConfig, ZeroVelocityEvent,
                                            ZeroVelocityPredictor)
-from twin.model import ur10
+from twin.model import ur10, ur10_fast
 from twin.model.dynamics import RockingModel, minimum_jerk
 from twin.model.gait import (AmplitudeRegulator, StepMap, Steering, forward_sense, lean_direction, mean_direction,
                              rotate_about)
@@ -119,9 +119,17 @@ class Relocation:
     apex_start_world: np.ndarray
     apex_end_world: np.ndarray
 
+    q_path: Any = None  # joint path over the path fraction s in [0, 1] (a cubic spline through IK samples)
+
     def tool_at(self, t: float) -> np.ndarray:
         s = minimum_jerk((t - self.t_start) / self.duration)[0]
         return _tool_along(self.tool_start, self.pivot, self.angle, s, self.path, self.tool_yaw, self.tcp)
+
+    def q_at(self, t: float) -> np.ndarray:
+        """Joint target at time t: the minimum-jerk fraction of the path, through the joint-path spline (the IK
+        was solved along the path when the move was planned; a cubic through 17 samples of a path this smooth
+        is within microns of the IK at every point: tests/control)."""
+        return self.q_path(minimum_jerk((t - self.t_start) / self.duration)[0])
 
     @property
     def t_end(self) -> float:
@@ -313,7 +321,7 @@ class RockWalkController:
 
     def _begin(self, state: RobotState, now: float) -> None:
         self.q_hold = np.asarray(state.q, dtype=float)
-        self.tool_hold = ur10.fk(self.q_hold, self.params)
+        self.tool_hold = ur10_fast.fk(self.q_hold, self.params)
         gait = self.config.gait
         h = self.apex_height()
         self.t_begin = now
@@ -480,7 +488,7 @@ class RockWalkController:
             return
         self.move = move
         self.result.relocations.append({"index": move.index, "t_zero": move.t_zero, "t_start": move.t_start,
-                                        "angle": move.angle, "delta": move.delta, "turn": move.turn,
+                                        "duration": move.duration, "angle": move.angle, "delta": move.delta, "turn": move.turn,
                                         "amplitude": move.amplitude, "apex_start": move.apex_start_world.tolist(),
                                         "apex_end": move.apex_end_world.tolist(),
                                         "contact": contact_w.tolist()})
@@ -534,12 +542,15 @@ class RockWalkController:
                                                  f"at {np.round(self.apex_world(tool), 3).tolist()} m")
                 return None
             try:
-                q = ur10.ik_nearest(tool, q, self.params)
+                q = ur10_fast.ik_nearest(tool, q, self.params)
             except ValueError as exc:
                 self._stop(StopReason.WORKSPACE, f"the next relocation is unreachable: {exc}")
                 return None
             qs.append(q)
         qs = np.array(qs)
+        from scipy.interpolate import CubicSpline
+
+        move.q_path = CubicSpline(np.linspace(0.0, 1.0, n + 1), qs, axis=0)
         if np.max(np.abs(np.diff(qs, axis=0))) > math.pi / 4:
             self._stop(StopReason.WORKSPACE, "the next relocation needs an IK branch flip")
             return None
@@ -577,25 +588,16 @@ class RockWalkController:
         t = now + self.lag
         if t < move.t_start:
             return self.q_hold
-        tool = move.tool_at(t)
-        try:
-            q = ur10.ik_nearest(tool, self.q_hold if self._q_cmd is None else self._q_cmd, self.params)
-        except ValueError as exc:
-            self._stop(StopReason.WORKSPACE, f"IK failed during a relocation: {exc}")
-            return None
-        self._q_cmd = q
+        q = move.q_at(t)
         moving = t <= move.t_end
         self.estimator.apex_moving(now <= move.t_end + self.lag)
         if not moving:  # the move is over: hold its end
             self.move_start, self.move_end = move.t_start, move.t_end
             self.tool_hold = move.tool_at(move.t_end)
-            self.q_hold = q
+            self.q_hold = move.q_at(move.t_end)
             self.move = None
-            self._q_cmd = None
             self.estimator.apex_moving(False)
         return q
-
-    _q_cmd: np.ndarray | None = None
 
     def _kick(self, now: float) -> None:
         gait = self.config.gait
@@ -676,7 +678,6 @@ class RockWalkController:
                 row[f"target_q{i}"] = st.target_q[i]
             for i, k in enumerate(("x", "y", "z", "rx", "ry", "rz")):
                 row[f"tcp_{k}"] = st.tcp_pose[i]
-            a = self.apex_world(ur10.fk(np.asarray(st.q), self.params)) if False else None
         apex_cmd = self.apex_world(self.tool_hold) if self.move is None else self.apex_world(
             self.move.tool_at(min(now + self.lag, self.move.t_end)))
         row["apex_cmd_x"], row["apex_cmd_y"], row["apex_cmd_z"] = (float(v) for v in apex_cmd)

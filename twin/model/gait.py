@@ -36,6 +36,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+from pathlib import Path
 
 import numpy as np
 
@@ -155,6 +156,28 @@ class GaitConfig:
         import dataclasses
 
         return dataclasses.replace(self, **changes)
+
+
+GAIT_DIR = Path(__file__).resolve().parents[1] / "presets" / "gaits"
+
+
+def gait_names() -> list[str]:
+    return sorted(p.stem for p in GAIT_DIR.glob("*.toml"))
+
+
+def load_gait(name_or_path: str | Path) -> GaitConfig:
+    """A shipped gait by name (twin/presets/gaits/NAME.toml) or a gait TOML file."""
+    from twin.config import load_toml
+
+    p = Path(name_or_path)
+    if p.suffix != ".toml":
+        p = GAIT_DIR / f"{name_or_path}.toml"
+        if not p.exists():
+            raise ValueError(f"--gait {name_or_path!r}: no such gait; shipped gaits: {', '.join(gait_names())} "
+                             f"(or give a .toml file)")
+    elif not p.exists():
+        raise ValueError(f"--gait {name_or_path}: file not found")
+    return load_toml(GaitConfig, p)
 
 
 # ---- the relocation -------------------------------------------------------------------------------------------
@@ -286,5 +309,5 @@ class Steering:
         return dist <= max(self.config.goal_tolerance, 0.5 * pair_length)
 
 
-__all__ = ["AmplitudeRegulator", "GaitConfig", "MoveConfig", "RegulatorConfig", "Steering", "SteeringConfig",
+__all__ = ["GAIT_DIR", "gait_names", "load_gait", "AmplitudeRegulator", "GaitConfig", "MoveConfig", "RegulatorConfig", "Steering", "SteeringConfig",
            "StepMap", "forward_sense", "lean_direction", "mean_direction", "relocation_move", "rotate_about", "wrap"]

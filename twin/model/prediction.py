@@ -19,6 +19,7 @@ Imports nothing from sim/ (and no pybullet).
 """
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass
 
@@ -31,6 +32,9 @@ from twin.model.gait import (AmplitudeRegulator, GaitConfig, StepMap, Steering, 
 from twin.model.geometry import ObjectPreset, load_preset
 
 RTOL, ATOL = 1e-9, 1e-10
+#: the step-map fit differentiates one-step maps by finite differences of 0.5 deg: 1e-8 keeps their error
+#: below 1e-6 of the difference (checked against RTOL in tests/model/test_prediction.py) at a third of the cost
+FIT_RTOL, FIT_ATOL = 1e-8, 1e-9
 
 
 @dataclass(frozen=True)
@@ -44,7 +48,7 @@ class _Swing:
     """One integration segment of the moving-apex model with dense output."""
 
     def __init__(self, model: RockingModel, apex: ApexTrajectory, t0: float, y0, t1: float, *,
-                 stop_side: float | None = None):
+                 stop_side: float | None = None, rtol: float = RTOL, atol: float = ATOL):
         rhs = model.general_rhs(apex)
         events = None
         if stop_side is not None:
@@ -55,7 +59,7 @@ class _Swing:
             zero.terminal = True
             zero.direction = 1.0 if stop_side < 0 else -1.0
             events = [zero]
-        self.sol = integrate.solve_ivp(rhs, (t0, t1), list(y0), method="DOP853", rtol=RTOL, atol=ATOL,
+        self.sol = integrate.solve_ivp(rhs, (t0, t1), list(y0), method="DOP853", rtol=rtol, atol=atol,
                                        dense_output=True, events=events)
         if not self.sol.success:
             raise ArithmeticError(f"gait prediction: {self.sol.message}")
@@ -133,8 +137,10 @@ def model_for(gait: GaitConfig, preset: ObjectPreset | str | None = None, dampin
 
 
 # ---- one step of the map ------------------------------------------------------------------------------------
-def _one_step(model: RockingModel, gait: GaitConfig, amplitude: float, delta: float) -> float:
+def _one_step(model: RockingModel, gait: GaitConfig, amplitude: float, delta: float, *, rtol: float = FIT_RTOL,
+              atol: float = FIT_ATOL) -> float:
     """|phi| at the zero ending the next step, from a zero at -amplitude (at rest) relocated by delta."""
+    tol = {"rtol": rtol, "atol": atol}
     kin, h = model.kin, gait.hee
     apex = np.array([0.0, 0.0, h])
     phi = -amplitude
@@ -142,19 +148,19 @@ def _one_step(model: RockingModel, gait: GaitConfig, amplitude: float, delta: fl
     t_zero, y_zero = 0.0, np.array([psi, phi, 0.0])
     timing = gait.move.timing
     if timing < 0:  # the state |timing| before the zero: integrate the held swing backwards
-        back = _Swing(model, FixedApex(tuple(apex)), 0.0, y_zero, timing)
+        back = _Swing(model, FixedApex(tuple(apex)), 0.0, y_zero, timing, **tol)
         t_start, y_start = timing, back.y(timing)
     else:
         t_start, y_start = 0.0, y_zero
         if timing > 0:
-            fwd = _Swing(model, FixedApex(tuple(apex)), 0.0, y_zero, timing)
+            fwd = _Swing(model, FixedApex(tuple(apex)), 0.0, y_zero, timing, **tol)
             t_start, y_start = timing, fwd.y(timing)
     g = kin.configuration(apex, psi, phi).contact
     mv = relocation_move(apex, g[:2], forward_sense(kin, phi, h) * delta, t_start, gait.move)
     t_end = t_start + gait.move.duration
-    seg = _Swing(model, mv, t_start, y_start, t_end)
+    seg = _Swing(model, mv, t_start, y_start, t_end, **tol)
     after = mv(t_end + 1.0)[0]
-    rest = _Swing(model, FixedApex(tuple(after)), t_end, seg.y(t_end), t_end + 10.0, stop_side=-np.sign(phi))
+    rest = _Swing(model, FixedApex(tuple(after)), t_end, seg.y(t_end), t_end + 10.0, stop_side=-np.sign(phi), **tol)
     # the turning point just after the move may still lie on the near side: the zero we want is on the far side
     return abs(float(rest.y(rest.t_end)[1]))
 
@@ -162,7 +168,23 @@ def _one_step(model: RockingModel, gait: GaitConfig, amplitude: float, delta: fl
 def fit_step_map(model: RockingModel, gait: GaitConfig, *, d_amp: float = math.radians(0.5),
                  d_delta: float = math.radians(0.5)) -> StepMap:
     """Linearise the one-step map at the operating point: Delta* holding A* = gait.rock (secant iterations),
-    then d = dF/dA and g = dF/dDelta there (central differences)."""
+    then d = dF/dA and g = dF/dDelta there (central differences). Memoised: a pure function of the model's
+    preset, AB and damping and of the gait's geometry, amplitude and move."""
+    if model.hee is not None and abs(model.hee - gait.hee) > 1e-12:
+        raise ValueError(f"the model's hee ({model.hee} m) is not the gait's ({gait.hee} m)")
+    return _fit_cached(model.preset, float(model.ab), float(model.damping), float(model.g), gait.hee, gait.rock,
+                       gait.move, d_amp, d_delta)
+
+
+@functools.lru_cache(maxsize=64)
+def _fit_cached(preset: ObjectPreset, ab: float, damping: float, g: float, hee: float, rock: float, move,
+                d_amp: float, d_delta: float) -> StepMap:
+    model = RockingModel(preset, ab, hee, damping=damping, g=g)
+    gait = GaitConfig(ab=ab, hee=hee, rock=rock, move=move)
+    return _fit_step_map(model, gait, d_amp, d_delta)
+
+
+def _fit_step_map(model: RockingModel, gait: GaitConfig, d_amp: float, d_delta: float) -> StepMap:
     target = gait.rock
     d0 = math.radians(6.0)
     f0 = _one_step(model, gait, target, d0) - target

@@ -1,0 +1,121 @@
+"""`rockwalk sim`: a dry run -- the rock-and-walk controller walking the object in the PyBullet twin.
+
+The full stack: the twin (UR10 on its pedestal, the caged object, the calibrated damper), the simulated BNO055,
+the PyBullet robot backend (the same servoj law and safety filter as the real path), the estimator and the
+controller. Writes a run folder (config.toml, signals.csv, events.jsonl, summary.json, plots) and prints the
+summary.
+"""
+from __future__ import annotations
+
+import json
+import math
+import time
+from pathlib import Path
+
+NAME = "sim"
+HELP = "dry run: the controller walks the object in the twin; writes a run folder with signals, events, plots"
+
+
+def add_arguments(p) -> None:
+    p.add_argument("--gait", default="default", metavar="NAME|FILE.toml",
+                   help="a shipped gait (default, paper, ...: twin/presets/gaits) or a gait TOML file; the flags "
+                        "below override its fields")
+    p.add_argument("--ab", type=float, default=None, help="distance from B to the caged apex along the rod, m")
+    p.add_argument("--hee", type=float, default=None, help="apex height above the floor, m")
+    p.add_argument("--rock-deg", type=float, default=None, help="commanded amplitude: |phi| at each step's zero, deg")
+    p.add_argument("--steps", type=int, default=None, help="steps to walk (with --goal: the most allowed)")
+    heading = p.add_mutually_exclusive_group()
+    heading.add_argument("--heading-deg", type=float, default=None,
+                         help="walking direction from world +x, deg (default 0: across the robot's front)")
+    heading.add_argument("--goal", type=float, nargs=2, default=None, metavar=("X", "Y"),
+                         help="walk the apex foot A' to this floor point (world, m) and stop there")
+    p.add_argument("--turn-deg", type=float, default=None, help="heading change per pair of steps, deg")
+    p.add_argument("--start", choices=("hand", "swing-up"), default=None,
+                   help="hand: released from rest at +rock by a person (the paper's); swing-up: from rest, the "
+                        "arm pumps the object up")
+    p.add_argument("--start-xy", type=float, nargs=2, default=None, metavar=("X", "Y"),
+                   help="A' at the start (world, m; default: centred on the walk in front of the robot)")
+    p.add_argument("--rate", type=int, choices=(125, 500), default=125,
+                   help="control rate, Hz: 125 (UR10 CB3, the paper's) or 500 (e-Series)")
+    p.add_argument("--damping", type=float, default=None,
+                   help="the twin's damper, N m s/rad (default: the calibrated 0.070)")
+    p.add_argument("--seed", type=int, default=0, help="simulated IMU seed")
+    p.add_argument("--out", default=None, metavar="RUN_DIR", help="run folder (default runs/sim-<time>)")
+    p.add_argument("--video", default=None, metavar="FILE.mp4|.gif", help="render a video of the run (headless)")
+    p.add_argument("--no-plots", action="store_true", help="skip the PNG plots")
+    p.add_argument("--no-predict", action="store_true", help="skip the model's gait prediction")
+    p.add_argument("--gui", action="store_true", help="show the PyBullet GUI (needs a display)")
+    p.add_argument("--json", action="store_true", help="print summary.json")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+
+
+def gait_from_args(args):
+    from twin.model.gait import load_gait
+
+    gait = load_gait(args.gait)
+    changes = {}
+    if args.ab is not None:
+        changes["ab"] = args.ab
+    if args.hee is not None:
+        changes["hee"] = args.hee
+    if args.rock_deg is not None:
+        if not (math.isfinite(args.rock_deg) and 0 < args.rock_deg <= 40):
+            raise ValueError(f"--rock-deg must be in (0, 40] deg, got {args.rock_deg}")
+        changes["rock"] = math.radians(args.rock_deg)
+    if args.steps is not None:
+        if args.steps < 1:
+            raise ValueError(f"--steps must be >= 1, got {args.steps}")
+        changes["steps"] = args.steps
+    if args.heading_deg is not None:
+        if not math.isfinite(args.heading_deg):
+            raise ValueError(f"--heading-deg must be finite, got {args.heading_deg}")
+        changes["heading"] = math.radians((args.heading_deg + 180.0) % 360.0 - 180.0)
+    if args.goal is not None:
+        changes["goal"] = tuple(args.goal)
+        if args.steps is None:
+            changes["steps"] = 400
+    if args.turn_deg is not None:
+        if not (math.isfinite(args.turn_deg) and abs(args.turn_deg) <= 45):
+            raise ValueError(f"--turn-deg must be within +-45 deg per pair, got {args.turn_deg}")
+        changes["turn_per_pair"] = math.radians(args.turn_deg)
+    if args.start is not None:
+        changes["start"] = args.start
+    return gait.with_(**changes) if changes else gait
+
+
+def run(args) -> int:
+    import dataclasses
+
+    from bridge.dry_run import DryRunConfig, run_dry
+    from twin.sim.scene_config import SceneConfig
+
+    gait = gait_from_args(args)
+    scene = SceneConfig()
+    if args.damping is not None:
+        if not (math.isfinite(args.damping) and args.damping >= 0):
+            raise ValueError(f"--damping must be >= 0 N m s/rad, got {args.damping}")
+        scene = dataclasses.replace(scene, damping=args.damping)
+    out = Path(args.out) if args.out else Path("runs") / time.strftime("sim-%Y%m%d-%H%M%S")
+    if args.out is None:
+        out.parent.mkdir(exist_ok=True)
+    cfg = DryRunConfig(gait=gait, rate=args.rate, start_xy=tuple(args.start_xy) if args.start_xy else None,
+                       scene=scene, seed=args.seed, predict=not args.no_predict)
+    res = run_dry(cfg, out, progress=not (args.quiet or args.json), gui=args.gui, video=args.video,
+                  plots=not args.no_plots)
+    s = res.summary
+    if args.json:
+        print(json.dumps(s))
+        return 0
+    print(f"run folder: {res.out}")
+    print(f"  {s['steps']} steps, stopped because: {s['stopped_because']}" + (f" ({s['message']})" if s.get("fault")
+                                                                              else ""))
+    print(f"  walked {s['displacement_m']:.3f} m in {s['duration_s']:.1f} s: {s['speed_cm_s']:.2f} cm/s "
+          f"(heading error {s.get('heading_error_deg', float('nan')):+.1f} deg)")
+    print(f"  amplitude {s['amplitude_deg_mean']:.2f} +- {s['amplitude_deg_sd']:.2f} deg (true, after step 3; "
+          f"estimated {s['est_amplitude_deg_mean']:.2f}); commanded {math.degrees(gait.rock):.1f} deg")
+    pred = s.get("predicted_displacement_m")
+    if pred is not None and math.isfinite(pred):
+        print(f"  predicted (3D model, same controller) {pred:.3f} m in {s['predicted_duration_s']:.1f} s "
+              f"({s['predicted_speed_cm_s']:.2f} cm/s); ideal chord-rule plan {s['ideal_displacement_m']:.3f} m")
+    print(f"  {s['sim_s']:.1f} s simulated in {s['wall_s']:.1f} s ({s['real_time_factor']:.1f}x real time)")
+    return 0
