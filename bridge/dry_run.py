@@ -185,6 +185,38 @@ def default_start(gait: GaitConfig) -> tuple[float, float]:
     return (-0.5 * expected * math.cos(gait.heading), -0.5 * expected * math.sin(gait.heading))
 
 
+def _check_reachable(ccfg: ControllerConfig, scene: Scene, gait: GaitConfig, start_xy, prediction) -> None:
+    """Before any motion: the goal (or, in heading mode, the walk the prediction expects) within the arm's
+    reach along the whole way (twin.control.workspace). A goal out of reach is an error; a step count that
+    would walk out of reach is one too (the walk would stop at the edge)."""
+    from twin.control.workspace import expected_path, first_unreachable
+    from twin.model import ur10, ur10_fast
+
+    w = ccfg.workcell
+    q0 = scene.arm.joint_positions()
+    params = ur10.UR10 if w.arm == "ur10" else ur10.UR10E
+    tool = ur10_fast.fk(q0, params)
+    t_wb = w.world_from_base()
+    apex_b = tool[:3, :3] @ np.asarray(w.tcp_offset) + tool[:3, 3]
+    apex_w = t_wb[:3, :3] @ apex_b + t_wb[:3, 3]
+    if gait.goal is not None:
+        bad = first_unreachable(w, tool, q0, apex_w, np.array(gait.goal))
+        if bad is not None:
+            s, at, why = bad
+            raise ValueError(f"--goal {gait.goal[0]:g} {gait.goal[1]:g}: out of the arm's reach: {s:.2f} m along the "
+                             f"way the apex would be at ({at[0]:.2f}, {at[1]:.2f}) m: {why}")
+        return
+    length = prediction.displacement if prediction is not None else 0.016 * gait.steps
+    pair = 2.0 * length / max(gait.steps, 1)
+    path = expected_path(apex_w[:2], gait.heading, length, gait.turn_per_pair, pair)
+    bad = first_unreachable(w, tool, q0, apex_w, path)
+    if bad is not None:
+        s, at, why = bad
+        raise ValueError(f"--steps {gait.steps}: the walk (about {length:.2f} m) leaves the arm's reach after about "
+                         f"{s:.2f} m, at ({at[0]:.2f}, {at[1]:.2f}) m ({why}): walk fewer steps, turn (--turn-deg) "
+                         f"or give a --goal")
+
+
 @dataclass
 class DryRunResult:
     out: Path
@@ -212,10 +244,6 @@ def run_dry(cfg: DryRunConfig, out: str | Path, *, progress: bool = True, gui: b
                             preset=scene_cfg.preset, damping=scene_cfg.damping)
     wall0 = time.perf_counter()
     prediction = None
-    if cfg.predict and gait.kind == "regulated" and gait.start == "hand":
-        from twin.model.prediction import predict
-
-        prediction = predict(gait, preset=scene_cfg.preset, damping=scene_cfg.damping, start_xy=start_xy)
     with Scene(scene_cfg) as scene:
         phi0 = gait.rock if gait.start == "hand" else 0.0
         apex0 = np.array([start_xy[0], start_xy[1], gait.hee + scene.rim_floor_offset])
@@ -224,6 +252,14 @@ def run_dry(cfg: DryRunConfig, out: str | Path, *, progress: bool = True, gui: b
         if gait.start == "hand":
             hand = Hand(scene)
             hand.hold()
+        if gait.goal is not None:
+            _check_reachable(ccfg, scene, gait, start_xy, None)
+        if cfg.predict and gait.kind == "regulated" and gait.start == "hand":
+            from twin.model.prediction import predict
+
+            prediction = predict(gait, preset=scene_cfg.preset, damping=scene_cfg.damping, start_xy=start_xy)
+        if gait.goal is None:
+            _check_reachable(ccfg, scene, gait, start_xy, prediction)
         imu_cfg = dataclasses.replace(cfg.imu, seed=cfg.seed)
         scene.attach_imu(SimImu(imu_cfg))
         imu = _SceneImuFeed(scene)
