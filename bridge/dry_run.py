@@ -62,19 +62,6 @@ class DryRunConfig:
     predict: bool = True  # run the model's gait prediction for the summary
 
 
-class SceneClock:
-    """Simulation time (twin.robot.interfaces.Clock): the controller's clock in the twin."""
-
-    def __init__(self, scene: Scene):
-        self._scene = scene
-
-    def now(self) -> float:
-        return float(self._scene.time)
-
-    def sleep_until(self, t: float) -> None:  # time advances only with the robot's sync()
-        return None
-
-
 class _SceneImuFeed:
     """The scene's simulated IMU as an Imu: samples delivered so far, oldest first; read() never waits (in
     simulation time nothing arrives between two steps). `fail_at`: from that time on nothing is delivered."""
@@ -270,9 +257,10 @@ def run_dry(cfg: DryRunConfig, out: str | Path, *, progress: bool = True, gui: b
             recorder = VideoRecorder(scene, video)
         world = World(scene, cfg, hand, imu, recorder)
         base_z = scene_cfg.arm_base_position[2]
-        robot = PyBulletRobot(scene.arm, period, step_fn=world.step, safety=SafetyConfig(floor_z=-base_z))
+        robot = PyBulletRobot(scene.arm, period, step_fn=world.step,
+                              safety=SafetyConfig(floor_z=-base_z, stop_decel=ccfg.supervisor.stop_decel))
         world.robot = robot
-        clock = SceneClock(scene)
+        clock = robot.clock  # simulation time (twin.robot.clock.SimClock), the IMU's t_host clock too
         config_dict = {"kind": "dry-run", "rate_hz": cfg.rate, "seed": cfg.seed, "start_xy": list(start_xy),
                        "release_after_s": cfg.release_after, "gait": dataclasses.asdict(gait),
                        "scene": dataclasses.asdict(scene_cfg), "imu": dataclasses.asdict(imu_cfg),
@@ -342,4 +330,4 @@ def run_dry(cfg: DryRunConfig, out: str | Path, *, progress: bool = True, gui: b
     return DryRunResult(out=Path(out), controller=result, summary=summary, wall_s=wall, sim_s=sim_s)
 
 
-__all__ = ["DryRunConfig", "DryRunResult", "Faults", "SceneClock", "World", "run_dry"]
+__all__ = ["DryRunConfig", "DryRunResult", "Faults", "World", "run_dry"]

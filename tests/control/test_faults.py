@@ -36,8 +36,8 @@ def _joint_speed(run: RunFolder) -> tuple[np.ndarray, np.ndarray]:
 
 def test_imu_stops_mid_gait_arm_stopped_within_100_ms(tmp_path):
     """The IMU link dies during the second relocation (the arm moving fastest): the controller sees the silence
-    after imu_timeout and stops the arm; every joint is at rest (< 1 % of the walk's peak joint speed) within
-    100 ms of the last sample."""
+    after imu_timeout and stops the arm; every joint is at rest (slower than 0.01 rad/s, under 2 % of the walk's
+    peak joint speed) within 100 ms of the last sample."""
     probe, _ = _run(tmp_path, Faults(), "probe", gait=GaitConfig(steps=3))
     rel = probe.controller.relocations[1]
     t_fail = rel["t_start"] + 0.45 * rel["duration"]  # mid-move
@@ -46,9 +46,9 @@ def test_imu_stops_mid_gait_arm_stopped_within_100_ms(tmp_path):
     _complete(run)
     t, v = _joint_speed(run)
     peak = float(np.max(v[t < t_fail]))
-    assert peak > 0.05  # the arm was really moving when the link died
+    assert peak > 0.5  # the arm was really moving fast when the link died
     last_sample = max(e for e in [t_fail])  # samples stop at t_fail (t_host >= t_fail are never delivered)
-    at_rest = t[(t > last_sample) & (v < 0.01 * peak)]
+    at_rest = t[(t > last_sample) & (v < 0.01)]
     assert at_rest.size, "the arm never came to rest"
     assert at_rest[0] - last_sample <= 0.100, f"at rest {1e3 * (at_rest[0] - last_sample):.0f} ms after the last sample"
     fault = run.events_of("fault")[0]

@@ -58,7 +58,7 @@ class Workcell:
 class SupervisorConfig:
     """When to stop. Seconds, radians, metres."""
 
-    imu_timeout: float = 0.05  # s without an IMU sample: stop the arm
+    imu_timeout: float = 0.03  # s without an IMU sample (3 of the BNO055's 10 ms samples): stop the arm
     tilt_margin: float = math.radians(12.0)  # |theta - equilibrium tilt| beyond this: the object falls
     phi_max: float = math.radians(40.0)  # |phi| beyond this: the object falls
     stall_periods: float = 2.0  # no zero within this many free-rocking periods: stall
@@ -66,6 +66,11 @@ class SupervisorConfig:
     release_speed: float = math.radians(4.0)  # hand start: |phi_dot| above this means the hand let go
     release_timeout: float = 120.0  # s waiting for the release
     settle_time: float = 0.6  # s the controller keeps the link alive after a stop (the arm ramps down)
+    #: rad/s^2, the deceleration of a fault stop (the backends' SafetyConfig.stop_decel, which the controller's
+    #: deployments set to this): the walk's fastest joint (about 0.65 rad/s, at the speed caps) ramps to rest in
+    #: 43 ms, so with an IMU silence detected after imu_timeout (+ one period) the arm is at rest within 100 ms
+    #: (tests/control/test_faults.py); ur_rtde accepts joint accelerations up to 40 rad/s^2 (docs/sources.md s7)
+    stop_decel: float = 15.0
     after_move: float = 0.3  # s after a relocation before the tilt is checked again
 
     def __post_init__(self):
@@ -78,6 +83,7 @@ class SupervisorConfig:
         _pos("release_timeout (s)", self.release_timeout, 0.0, 3600.0)
         _pos("settle_time (s)", self.settle_time, 0.0, 10.0)
         _pos("after_move (s)", self.after_move, 0.0, 5.0)
+        _pos("stop_decel (rad/s^2)", self.stop_decel, 0.0, 40.0)
 
 
 @dataclass(frozen=True)

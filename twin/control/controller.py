@@ -51,7 +51,7 @@ from twin.model.gait import (AmplitudeRegulator, StepMap, Steering, forward_sens
                              rotate_about)
 from twin.model.geometry import load_preset
 from twin.model.prediction import fit_step_map
-from twin.robot.interfaces import Clock, Imu, ImuSample, Robot, RobotError, RobotState
+from twin.robot.interfaces import Clock, Imu, ImuError, ImuSample, Robot, RobotError, RobotState
 
 
 class Phase(enum.Enum):
@@ -179,13 +179,14 @@ class ControllerResult:
 class RockWalkController:
     """See the module docstring. `run()` until done; `step()` is one control period (for lockstep tests)."""
 
-    def __init__(self, robot: Robot, imu: Imu, clock: Clock, config: ControllerConfig | None = None, *,
+    def __init__(self, robot: Robot, imu: Imu, clock: Clock | None = None, config: ControllerConfig | None = None, *,
                  log: RunLog | None = None, mount: MountConfig | None = None,
                  estimator_config: EstimatorConfig | None = None, zero_velocity: ZeroVelocityConfig | None = None,
                  step_map: StepMap | None = None, paper_waypoints: Sequence[Sequence[float]] | None = None):
         self.config = cfg = config or ControllerConfig()
         gait = cfg.gait
-        self.robot, self.imu, self.clock = robot, imu, clock
+        # the robot's clock unless told otherwise: the IMU's host time stamps must be on the same clock
+        self.robot, self.imu, self.clock = robot, imu, clock if clock is not None else robot.clock
         self.log = log or _NullLog()
         self.params = ur10.UR10 if cfg.workcell.arm == "ur10" else ur10.UR10E
         self.model = RockingModel(load_preset(cfg.preset), gait.ab, gait.hee, damping=cfg.damping)
@@ -292,16 +293,11 @@ class RockWalkController:
             return
         try:
             self._drain_imu(now)
-        except RobotError as exc:
-            self._robot_failed(exc)
+        except ImuError as exc:  # the sensor link is gone (or closed under us)
+            self._stop(StopReason.IMU_ERROR, f"IMU failure: {type(exc).__name__}: {exc}")
+            self._settle(now)
+            self._log(now)
             return
-        except Exception as exc:  # an ImuError from the reader: the sensor link is gone
-            if type(exc).__name__.startswith("Imu") or isinstance(exc, (OSError, ConnectionError)):
-                self._stop(StopReason.IMU_ERROR, f"IMU failure: {exc}")
-                self._settle(now)
-                self._log(now)
-                return
-            raise
         if self.phase not in (Phase.FINISH, Phase.ABORT):
             self._supervise(now)
         q = None
