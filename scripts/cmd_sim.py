@@ -12,6 +12,8 @@ import math
 import time
 from pathlib import Path
 
+from scripts import validate as v
+
 NAME = "sim"
 HELP = "dry run: the controller walks the object in the twin; writes a run folder with signals, events, plots"
 
@@ -20,28 +22,36 @@ def add_arguments(p) -> None:
     p.add_argument("--gait", default="default", metavar="NAME|FILE.toml",
                    help="a shipped gait (default, paper, ...: twin/presets/gaits) or a gait TOML file; the flags "
                         "below override its fields")
-    p.add_argument("--ab", type=float, default=None, help="distance from B to the caged apex along the rod, m")
-    p.add_argument("--hee", type=float, default=None, help="apex height above the floor, m")
-    p.add_argument("--rock-deg", type=float, default=None, help="commanded amplitude: |phi| at each step's zero, deg")
-    p.add_argument("--steps", type=int, default=None, help="steps to walk (with --goal: the most allowed)")
+    p.add_argument("--ab", type=v.number(0.0, lo_open=True, unit="m"), default=None,
+                   help="distance from B to the caged apex along the rod, m")
+    p.add_argument("--hee", type=v.number(0.0, lo_open=True, unit="m", why="the apex stands above the floor"),
+                   default=None, help="apex height above the floor, m (below AB)")
+    p.add_argument("--rock-deg", type=v.angle_deg(0.0, 40.0, lo_open=True,
+                                                  why="the commanded amplitude; beyond 40 deg the relocations the "
+                                                      "regulator needs leave the UR10's speed caps"),
+                   default=None, help="commanded amplitude: |phi| at each step's zero, deg (default 14)")
+    p.add_argument("--steps", type=v.count(1, 2000), default=None, help="steps to walk (with --goal: the most allowed)")
     heading = p.add_mutually_exclusive_group()
-    heading.add_argument("--heading-deg", type=float, default=None,
+    heading.add_argument("--heading-deg", type=v.heading_deg(), default=None,
                          help="walking direction from world +x, deg (default 0: across the robot's front)")
-    heading.add_argument("--goal", type=float, nargs=2, default=None, metavar=("X", "Y"),
+    heading.add_argument("--goal", type=v.number(-5.0, 5.0, unit="m"), nargs=2, default=None, metavar=("X", "Y"),
                          help="walk the apex foot A' to this floor point (world, m) and stop there")
-    p.add_argument("--turn-deg", type=float, default=None, help="heading change per pair of steps, deg")
+    p.add_argument("--turn-deg", type=v.angle_deg(-10.0, 10.0, why="a turn makes the pair's relocations differ by "
+                                                                    "it, which the amplitude feels"),
+                   default=None, help="heading change per pair of steps, deg")
     p.add_argument("--start", choices=("hand", "swing-up"), default=None,
                    help="hand: released from rest at +rock by a person (the paper's); swing-up: from rest, the "
                         "arm pumps the object up")
-    p.add_argument("--start-xy", type=float, nargs=2, default=None, metavar=("X", "Y"),
+    p.add_argument("--start-xy", type=v.number(-5.0, 5.0, unit="m"), nargs=2, default=None, metavar=("X", "Y"),
                    help="A' at the start (world, m; default: centred on the walk in front of the robot)")
     p.add_argument("--rate", type=int, choices=(125, 500), default=125,
                    help="control rate, Hz: 125 (UR10 CB3, the paper's) or 500 (e-Series)")
-    p.add_argument("--damping", type=float, default=None,
-                   help="the twin's damper, N m s/rad (default: the calibrated 0.070)")
-    p.add_argument("--seed", type=int, default=0, help="simulated IMU seed")
+    p.add_argument("--damping", type=v.number(0.0, 1.0, unit="N m s/rad", why="a damper only removes energy"),
+                   default=None, help="the twin's damper, N m s/rad (default: the calibrated 0.070)")
+    p.add_argument("--seed", type=v.count(0, 2**31 - 1), default=0, help="simulated IMU seed")
     p.add_argument("--out", default=None, metavar="RUN_DIR", help="run folder (default runs/sim-<time>)")
-    p.add_argument("--video", default=None, metavar="FILE.mp4|.gif", help="render a video of the run (headless)")
+    p.add_argument("--video", type=v.out_file(), default=None, metavar="FILE.mp4|.gif",
+                   help="render a video of the run (headless, PyBullet's TinyRenderer)")
     p.add_argument("--no-plots", action="store_true", help="skip the PNG plots")
     p.add_argument("--no-predict", action="store_true", help="skip the model's gait prediction")
     p.add_argument("--gui", action="store_true", help="show the PyBullet GUI (needs a display)")
@@ -59,27 +69,22 @@ def gait_from_args(args):
     if args.hee is not None:
         changes["hee"] = args.hee
     if args.rock_deg is not None:
-        if not (math.isfinite(args.rock_deg) and 0 < args.rock_deg <= 40):
-            raise ValueError(f"--rock-deg must be in (0, 40] deg, got {args.rock_deg}")
         changes["rock"] = math.radians(args.rock_deg)
     if args.steps is not None:
-        if args.steps < 1:
-            raise ValueError(f"--steps must be >= 1, got {args.steps}")
         changes["steps"] = args.steps
     if args.heading_deg is not None:
-        if not math.isfinite(args.heading_deg):
-            raise ValueError(f"--heading-deg must be finite, got {args.heading_deg}")
-        changes["heading"] = math.radians((args.heading_deg + 180.0) % 360.0 - 180.0)
+        changes["heading"] = math.radians(args.heading_deg)
     if args.goal is not None:
         changes["goal"] = tuple(args.goal)
         if args.steps is None:
             changes["steps"] = 400
     if args.turn_deg is not None:
-        if not (math.isfinite(args.turn_deg) and abs(args.turn_deg) <= 45):
-            raise ValueError(f"--turn-deg must be within +-45 deg per pair, got {args.turn_deg}")
         changes["turn_per_pair"] = math.radians(args.turn_deg)
     if args.start is not None:
         changes["start"] = args.start
+    hee = changes.get("hee", gait.hee)
+    ab = changes.get("ab", gait.ab)
+    v.require(hee < ab, "--hee", f"the apex height {hee:g} m must be below AB = {ab:g} m (the apex is on the rod)")
     return gait.with_(**changes) if changes else gait
 
 
@@ -90,10 +95,10 @@ def run(args) -> int:
     from twin.sim.scene_config import SceneConfig
 
     gait = gait_from_args(args)
+    if args.gui:
+        v.check_display()
     scene = SceneConfig()
     if args.damping is not None:
-        if not (math.isfinite(args.damping) and args.damping >= 0):
-            raise ValueError(f"--damping must be >= 0 N m s/rad, got {args.damping}")
         scene = dataclasses.replace(scene, damping=args.damping)
     out = Path(args.out) if args.out else Path("runs") / time.strftime("sim-%Y%m%d-%H%M%S")
     if args.out is None:
