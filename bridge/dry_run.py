@@ -225,8 +225,10 @@ def run_dry(cfg: DryRunConfig, out: str | Path, *, progress: bool = True, gui: b
     period = RATES[cfg.rate]
     scene_cfg = dataclasses.replace(cfg.scene, ab=gait.ab, gui=gui or cfg.scene.gui)
     start_xy = cfg.start_xy if cfg.start_xy is not None else default_start(gait)
+    rod_d = __import__("twin.model.geometry", fromlist=["load_preset"]).load_preset(scene_cfg.preset).geometry.rod_diameter
     workcell = Workcell(base_position=scene_cfg.arm_base_position, base_yaw=scene_cfg.arm_base_yaw,
-                        tcp_offset=(0.0, 0.0, scene_cfg.cage_standoff))
+                        tcp_offset=(0.0, 0.0, scene_cfg.cage_standoff),
+                        cage_clearance=0.5 * (scene_cfg.cage_hole_diameter - rod_d))
     ccfg = ControllerConfig(gait=gait, workcell=dataclasses.replace(workcell, floor_height=0.0),
                             preset=scene_cfg.preset, damping=scene_cfg.damping)
     wall0 = time.perf_counter()
@@ -258,7 +260,9 @@ def run_dry(cfg: DryRunConfig, out: str | Path, *, progress: bool = True, gui: b
         world = World(scene, cfg, hand, imu, recorder)
         base_z = scene_cfg.arm_base_position[2]
         robot = PyBulletRobot(scene.arm, period, step_fn=world.step,
-                              safety=SafetyConfig(floor_z=-base_z, stop_decel=ccfg.supervisor.stop_decel))
+                              safety=SafetyConfig(floor_z=-base_z, stop_decel=ccfg.supervisor.stop_decel,
+                                                  speed_fraction=gait.speed_fraction,
+                                                  tcp_speed_max=gait.tcp_speed_max))
         world.robot = robot
         clock = robot.clock  # simulation time (twin.robot.clock.SimClock), the IMU's t_host clock too
         config_dict = {"kind": "dry-run", "rate_hz": cfg.rate, "seed": cfg.seed, "start_xy": list(start_xy),
@@ -277,10 +281,7 @@ def run_dry(cfg: DryRunConfig, out: str | Path, *, progress: bool = True, gui: b
             from twin.control.paper import paper_waypoints
 
             paper = paper_waypoints(gait, scene.kin, start_xy)
-        ctl = RockWalkController(robot, imu, clock, ccfg, log=log,
-                                 paper_waypoints=None if paper is None else paper.waypoints)
-        if paper is not None:
-            ctl.paper_sweep = paper.sweep
+        ctl = RockWalkController(robot, imu, clock, ccfg, log=log, paper_plan=paper)
         max_time = cfg.max_time if cfg.max_time is not None else cfg.release_after + 2.2 * gait.steps * 1.6 + 10
         previous = signal.getsignal(signal.SIGTERM)
 

@@ -34,6 +34,10 @@ class Workcell:
     floor_height: float = 0.0  # m, the plane the rim rolls on (the twin: its 1 mm edge rounding)
     arm: str = "ur10"  # "ur10" (CB3) or "ur10e"
     reach: float = 1.20  # m, largest distance from the shoulder the apex may be asked to go to (UR10: ~1.3)
+    cage_clearance: float = 0.0255  # m, (hole - rod diameter) / 2: 6 cm hole, 0.9 cm rod (docs/sources.md s2)
+    # s, how far the arm's joints trail the servo setpoint (its joint servo); the stream is fed ahead by the
+    # servoj lag plus this. The twin's arm: about 10 ms (measured); a UR10's own tracking, to be measured there
+    arm_lag: float = 0.01
 
     def __post_init__(self):
         object.__setattr__(self, "base_position", finite_tuple(self.base_position, 3, "workcell base_position"))
@@ -45,6 +49,10 @@ class Workcell:
         if self.arm not in ARMS:
             raise ValueError(f"workcell arm must be one of {ARMS}, got {self.arm!r}")
         _pos("workcell reach (m)", self.reach, 0.0, 1.4)
+        if not (math.isfinite(self.cage_clearance) and 0.0 <= self.cage_clearance < 0.2):
+            raise ValueError(f"workcell cage_clearance must be in [0, 0.2) m, got {self.cage_clearance!r}")
+        if not (math.isfinite(self.arm_lag) and 0.0 <= self.arm_lag < 0.5):
+            raise ValueError(f"workcell arm_lag must be in [0, 0.5) s, got {self.arm_lag!r}")
 
     def world_from_base(self) -> np.ndarray:
         c, s = math.cos(self.base_yaw), math.sin(self.base_yaw)

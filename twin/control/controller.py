@@ -36,7 +36,7 @@ import enum
 import math
 import time
 from dataclasses import dataclass, field
-from typing import Any, Protocol, Sequence
+from typing import Any, Protocol
 
 import numpy as np
 
@@ -49,6 +49,7 @@ from twin.model import ur10, ur10_fast
 from twin.model.dynamics import RockingModel, minimum_jerk
 from twin.model.gait import (AmplitudeRegulator, StepMap, Steering, forward_sense, lean_direction, mean_direction,
                              rotate_about)
+from twin.model.statics import holding_force, ring_offset
 from twin.model.geometry import load_preset
 from twin.model.prediction import fit_step_map
 from twin.robot.interfaces import Clock, Imu, ImuError, ImuSample, Robot, RobotError, RobotState
@@ -99,64 +100,74 @@ class _NullLog:
         pass
 
 
+def _rz(a: float) -> np.ndarray:
+    c, s = math.cos(a), math.sin(a)
+    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+
+
 @dataclass
 class Relocation:
-    """One apex move: the tool turned about the vertical through `pivot` (base frame) by `angle`."""
+    """One apex move, in the world frame: the apex A (the rod point the ring touches) turned about the vertical
+    through `pivot` by `angle` (path "arc"), or along the straight chord to the same end ("chord"), with a
+    minimum-jerk profile over [t_start, t_start + duration]. The ring leads the rod by the cage's clearance in
+    the direction of the holding force (twin.model.statics: the static force turned with the object, plus
+    push_mass times the apex's acceleration), or keeps its start offset turned with the object (no push
+    offset); the tool's orientation turns by `tool_yaw` only."""
 
-    index: int  # the step it ends (1-based count of steps done)
+    index: int  # the step it ends (count of steps done)
     t_zero: float  # host time of the zero it is aimed at
     t_start: float
     duration: float
     angle: float  # rad about +z
     delta: float  # rad, the regulated magnitude (without the turn)
-    turn: float  # rad
-    pivot: np.ndarray  # (2,) base frame
-    tool_start: np.ndarray  # 4x4 base frame
-    path: str
-    tool_yaw: float  # rad, how much the tool's orientation turns (the steering turn)
-    tcp: np.ndarray  # (3,) the apex in tool0's frame
+    turn: float  # rad, the steering turn in it
     amplitude: float  # |phi| at the zero, rad
-    apex_start_world: np.ndarray
-    apex_end_world: np.ndarray
-
-    q_path: Any = None  # joint path over the path fraction s in [0, 1] (a cubic spline through IK samples)
-
-    def tool_at(self, t: float) -> np.ndarray:
-        s = minimum_jerk((t - self.t_start) / self.duration)[0]
-        return _tool_along(self.tool_start, self.pivot, self.angle, s, self.path, self.tool_yaw, self.tcp)
-
-    def q_at(self, t: float) -> np.ndarray:
-        """Joint target at time t: the minimum-jerk fraction of the path, through the joint-path spline (the IK
-        was solved along the path when the move was planned; a cubic through 17 samples of a path this smooth
-        is within microns of the IK at every point: tests/control)."""
-        return self.q_path(minimum_jerk((t - self.t_start) / self.duration)[0])
+    path: str
+    pivot: np.ndarray  # (2,) world
+    apex0: np.ndarray  # (3,) world, the apex at the start
+    rod0: np.ndarray  # (3,) world, the rod's direction at the start
+    force0: np.ndarray  # (3,) world, the holding force at the start (N)
+    hole0: np.ndarray  # (3,) world, the ring's centre at the start
+    push_mass: float  # kg (0: no push offset)
+    clearance: float  # m
+    tool_rot0: np.ndarray  # (3, 3) base frame
+    tool_yaw: float  # rad
+    q_path: Any = None  # joint path over the move's time fraction (a cubic spline through IK samples)
 
     @property
     def t_end(self) -> float:
         return self.t_start + self.duration
 
+    def apex_at(self, u: float) -> np.ndarray:
+        """The apex at time fraction u in [0, 1]."""
+        s = minimum_jerk(u)[0]
+        if self.path == "arc":
+            return rotate_about(self.apex0, self.pivot, self.angle * s)
+        end = rotate_about(self.apex0, self.pivot, self.angle)
+        return self.apex0 + s * (end - self.apex0)
 
-def _tool_along(tool: np.ndarray, pivot, angle: float, s: float, path: str, tool_yaw: float,
-                tcp: np.ndarray) -> np.ndarray:
-    """The tool pose a fraction s of the way through a relocation: the apex (the tool point `tcp`) turned about
-    the vertical through `pivot` by s * angle (or a fraction s along the straight chord to the same end), the
-    tool's orientation turned about the vertical by s * tool_yaw only. The cage does not need to turn with the
-    object's alternating yaw (the rod turns a few degrees in the hole, which its clearance allows), and keeping
-    the orientation keeps the wrists slow: a full-angle yaw would ask a wrist for 1.9 angle / duration rad/s."""
-    a = angle * s
-    apex = tool[:3, :3] @ tcp + tool[:3, 3]
-    if path == "arc":
-        p = rotate_about(apex, pivot, a)
-    else:
-        end = rotate_about(apex, pivot, angle)
-        p = apex + s * (end - apex)
-    y = tool_yaw * s
-    c, sn = math.cos(y), math.sin(y)
-    rot = np.array([[c, -sn, 0.0], [sn, c, 0.0], [0.0, 0.0, 1.0]]) @ tool[:3, :3]
-    out = np.eye(4)
-    out[:3, :3] = rot
-    out[:3, 3] = p - rot @ tcp
-    return out
+    def apex_end(self) -> np.ndarray:
+        return self.apex_at(1.0)
+
+    def hole_at(self, u: float) -> np.ndarray:
+        """The ring's centre (the tool point) at time fraction u, world."""
+        s = minimum_jerk(u)[0]
+        rz = _rz(self.angle * s)
+        a = self.apex_at(u)
+        if self.push_mass <= 0.0:
+            return a + rz @ (self.hole0 - self.apex0)
+        h = 1e-3
+        lo, hi = max(u - h, 0.0), min(u + h, 1.0)
+        acc = np.zeros(3)
+        if hi - lo > 1.5 * h:  # central second difference in time (zero at the move's ends: minimum jerk)
+            acc = (self.apex_at(hi) - 2.0 * a + self.apex_at(lo)) / ((0.5 * (hi - lo)) * self.duration) ** 2
+        return a + ring_offset(rz @ self.force0 + self.push_mass * acc, rz @ self.rod0, self.clearance)
+
+    def q_at(self, t: float) -> np.ndarray:
+        """Joint target at time t (the IK was solved along the move when it was planned; a cubic through 33
+        samples of this smooth path is within microns of the IK everywhere)."""
+        u = min(max((t - self.t_start) / self.duration, 0.0), 1.0)
+        return self.q_path(u)
 
 
 @dataclass
@@ -169,6 +180,7 @@ class ControllerResult:
     t_release: float | None = None  # host time the walk began (release / swing-up start)
     t_end: float | None = None
     amplitudes: list[float] = field(default_factory=list)  # rad, |phi| at each step-ending zero
+    step_zero_times: list[float] = field(default_factory=list)  # host time of each step-ending zero
     relocations: list[dict] = field(default_factory=list)
     apex_waypoints: list[list[float]] = field(default_factory=list)  # world apex held during each step
     contacts: list[list[float]] = field(default_factory=list)  # world contact estimate at each zero
@@ -179,17 +191,18 @@ class ControllerResult:
 class RockWalkController:
     """See the module docstring. `run()` until done; `step()` is one control period (for lockstep tests)."""
 
-    def __init__(self, robot: Robot, imu: Imu, clock: Clock | None = None, config: ControllerConfig | None = None, *,
-                 log: RunLog | None = None, mount: MountConfig | None = None,
+    def __init__(self, robot: Robot, imu: Imu, clock: Clock | None = None, config: ControllerConfig | None = None,
+                 *, log: RunLog | None = None, mount: MountConfig | None = None,
                  estimator_config: EstimatorConfig | None = None, zero_velocity: ZeroVelocityConfig | None = None,
-                 step_map: StepMap | None = None, paper_waypoints: Sequence[Sequence[float]] | None = None):
+                 step_map: StepMap | None = None, paper_plan=None):
         self.config = cfg = config or ControllerConfig()
         gait = cfg.gait
         # the robot's clock unless told otherwise: the IMU's host time stamps must be on the same clock
         self.robot, self.imu, self.clock = robot, imu, clock if clock is not None else robot.clock
         self.log = log or _NullLog()
         self.params = ur10.UR10 if cfg.workcell.arm == "ur10" else ur10.UR10E
-        self.model = RockingModel(load_preset(cfg.preset), gait.ab, gait.hee, damping=cfg.damping)
+        self.preset = load_preset(cfg.preset)
+        self.model = RockingModel(self.preset, gait.ab, gait.hee, damping=cfg.damping)
         self.kin = self.model.kin
         est_cfg = estimator_config or EstimatorConfig(preset=cfg.preset, ab=gait.ab, hee=gait.hee,
                                                       damping=cfg.damping)
@@ -208,18 +221,23 @@ class RockWalkController:
             fit_step_map(self.model, gait) if gait.kind == "regulated" else None)
         self.regulator = AmplitudeRegulator(gait.rock, self.step_map, gait.regulator) if self.step_map else None
         self.steering = Steering(gait)
-        self.paper_waypoints = None if paper_waypoints is None else np.asarray(paper_waypoints, dtype=float)
-        if gait.kind == "paper" and self.paper_waypoints is None:
+        self.paper = paper_plan
+        if gait.kind == "paper" and self.paper is None:
             raise ValueError("the paper gait needs its apex waypoints (twin.control.paper.paper_waypoints)")
-        self.lag = gait.lookahead_time + 1.0 / gait.servo_gain
-        #: the backend's joint speed caps (StreamingRobot backends publish theirs: the safety filter's); the
-        #: relocations are timed to stay within `speed_margin` of them
-        self.joint_speed_caps = tuple(getattr(robot, "joint_speed_caps", None) or
-                                      tuple(0.25 * v for v in self.params.qd_max))
+        w = cfg.workcell
+        #: the stream is fed ahead by this: the servoj law's lag (lookahead + 1/gain) plus the arm's own
+        self.lag = gait.lookahead_time + 1.0 / gait.servo_gain + w.arm_lag
+        #: the speed caps the relocations are timed for (the gait's: the safety filter is configured with them;
+        #: a backend that publishes tighter caps wins)
+        caps = tuple(gait.speed_fraction * v for v in self.params.qd_max)
+        published = getattr(robot, "joint_speed_caps", None)
+        if published:
+            caps = tuple(min(a, b) for a, b in zip(caps, published))
+        self.joint_speed_caps = caps
+        self.tcp_speed_cap = min(gait.tcp_speed_max, getattr(robot, "tcp_speed_cap", None) or math.inf)
         self.speed_margin = 0.85
         self.period_free = self.model.linearised_period()
         self.theta_eq = self.model.equilibrium_tilt()
-        w = cfg.workcell
         self.t_wb = w.world_from_base()
         self.t_bw = np.linalg.inv(self.t_wb)
         self.tcp = np.array(w.tcp_offset, dtype=float)
@@ -229,7 +247,8 @@ class RockWalkController:
         self.result.estimator_stats = self.estimator.stats
         self.state: RobotState | None = None
         self.q_hold: np.ndarray | None = None
-        self.tool_hold: np.ndarray | None = None
+        self.tool_hold: np.ndarray | None = None  # tool0 (base frame) held between moves
+        self.apex_w: np.ndarray | None = None  # the apex (world): the rod point the ring touches
         self.move: Relocation | None = None
         self.move_start: float | None = None  # the last finished relocation
         self.move_end: float | None = None
@@ -249,17 +268,38 @@ class RockWalkController:
         self._stopped = False
         self.zero_events = 0
 
-    # ---- frames --------------------------------------------------------------------------------------------
-    def apex_world(self, tool_base: np.ndarray) -> np.ndarray:
+    # ---- frames and the cage -------------------------------------------------------------------------------
+    def hole_world(self, tool_base: np.ndarray) -> np.ndarray:
+        """The ring's centre (the tool point tcp_offset), world."""
         p = tool_base[:3, :3] @ self.tcp + tool_base[:3, 3]
         return self.t_wb[:3, :3] @ p + self.t_wb[:3, 3]
 
-    def _world_to_base_xy(self, p_world) -> np.ndarray:
-        p = np.array([p_world[0], p_world[1], 0.0])
-        return (self.t_bw[:3, :3] @ p + self.t_bw[:3, 3])[:2]
+    def _base(self, p_world) -> np.ndarray:
+        return self.t_bw[:3, :3] @ np.asarray(p_world, dtype=float) + self.t_bw[:3, 3]
+
+    def _configuration(self, apex_w, psi: float, phi: float):
+        return self.kin.configuration(np.array([apex_w[0], apex_w[1], self.config.gait.hee]), psi, phi)
+
+    def _statics(self, apex_w, psi: float, phi: float):
+        """(rod direction, holding force) at a configuration, world."""
+        conf = self._configuration(apex_w, psi, phi)
+        rod = conf.rotation @ self.preset.geometry.rod_direction
+        f = holding_force(conf, self.preset.geometry.rod_direction, self.preset.mass.com_vec, self.preset.mass.mass,
+                          self.model.g)
+        return rod, f
+
+    def _apex_from_hole(self, hole_w, psi: float, phi: float) -> np.ndarray:
+        """The apex the ring holds: the hole's centre minus the clearance along the holding force (a fixed point
+        of A = H - c f(A): two iterations move it by microns)."""
+        c = self.config.workcell.cage_clearance
+        a = np.asarray(hole_w, dtype=float).copy()
+        for _ in range(3):
+            rod, f = self._statics(a, psi, phi)
+            a = np.asarray(hole_w, dtype=float) - ring_offset(f, rod, c)
+        return a
 
     def apex_height(self) -> float:
-        return float(self.apex_world(self.tool_hold)[2] - self.config.workcell.floor_height)
+        return float(self.apex_w[2] - self.config.workcell.floor_height)
 
     # ---- the loop ------------------------------------------------------------------------------------------
     def run(self) -> ControllerResult:
@@ -316,19 +356,20 @@ class RockWalkController:
         self.result.cost_per_period_s.append(time.perf_counter() - t0)
 
     def _begin(self, state: RobotState, now: float) -> None:
+        gait = self.config.gait
         self.q_hold = np.asarray(state.q, dtype=float)
         self.tool_hold = ur10_fast.fk(self.q_hold, self.params)
-        gait = self.config.gait
-        h = self.apex_height()
         self.t_begin = now
+        phi0 = gait.rock if gait.start == "hand" else 0.0
+        self.psi = self.kin.psi_for_lean(phi0, gait.hee, gait.heading)
+        self.apex_w = self._apex_from_hole(self.hole_world(self.tool_hold), self.psi, phi0)
+        h = self.apex_height()
         if abs(h - gait.hee) > 0.02:
             self.log.event("warning", now, message=f"apex height {h:.3f} m differs from the gait's hee "
                                                    f"{gait.hee:.3f} m")
-        phi0 = gait.rock if gait.start == "hand" else 0.0
-        self.psi = self.kin.psi_for_lean(phi0, gait.hee, gait.heading)
         self.estimator.held(self.phase is Phase.HOLD)
-        self.log.event("start", now, phase=self.phase.value, q=self.q_hold.tolist(),
-                       apex=self.apex_world(self.tool_hold).tolist(), psi=self.psi,
+        self.log.event("start", now, phase=self.phase.value, q=self.q_hold.tolist(), apex=self.apex_w.tolist(),
+                       hole=self.hole_world(self.tool_hold).tolist(), psi=self.psi,
                        step_map=None if self.step_map is None else vars(self.step_map))
 
     # ---- IMU -----------------------------------------------------------------------------------------------
@@ -394,9 +435,9 @@ class RockWalkController:
             self._stop(StopReason.RELEASE_TIMEOUT, f"no release within {sup.release_timeout} s")
 
     def _moving(self, now: float) -> bool:
-        """A relocation runs at `now` (its end as the arm executes it: the servo lag after the commands)."""
+        """A relocation runs at `now` (its end as the arm executes it: the lag after the commands)."""
         if self.move is not None:
-            return now >= self.move.t_start and now <= self.move.t_end + self.lag
+            return self.move.t_start <= now <= self.move.t_end + self.lag
         return self.move_end is not None and self.move_start <= now <= self.move_end + self.lag
 
     # ---- zeros and relocations -----------------------------------------------------------------------------
@@ -419,9 +460,11 @@ class RockWalkController:
         self.t_last_zero = ev.t_zero_host
         amp = abs(phi)
         gait, sup = self.config.gait, self.config.supervisor
-        apex_w = self.apex_world(self.tool_hold)
         psi_zero = self.psi + (est.psi_dot * (ev.t_zero_host - now) if est is not None else 0.0)
-        conf = self.kin.configuration(np.array([apex_w[0], apex_w[1], gait.hee]), psi_zero, phi)
+        # where the rod touches the ring now: the holding force turns as the object rocks, and the rod rolls
+        # round the ring with it, so the apex is found again from the hole's centre at every zero
+        self.apex_w = apex_w = self._apex_from_hole(self.hole_world(self.tool_hold), psi_zero, phi)
+        conf = self._configuration(apex_w, psi_zero, phi)
         contact_w = np.array([conf.contact[0], conf.contact[1], self.config.workcell.floor_height])
         self.leans.append(lean_direction(contact_w, apex_w))
         self.log.event("zero_velocity", now, t_zero=ev.t_zero_host, phi=phi, amplitude=amp, trigger=ev.kind,
@@ -440,6 +483,7 @@ class RockWalkController:
             self.steps += 1
             self.result.steps = self.steps
             self.result.amplitudes.append(amp)
+            self.result.step_zero_times.append(ev.t_zero_host)
             self.result.apex_waypoints.append(apex_w.tolist())
             self.result.contacts.append(contact_w.tolist())
             if amp < sup.collapse_fraction * gait.rock:
@@ -452,117 +496,109 @@ class RockWalkController:
             if self.steps >= gait.steps and gait.goal is None:
                 self._stop(StopReason.STEPS, f"{self.steps} steps done")
                 return
-        # the relocation
+        # the relocation that ends this step
         pair_end = self.steps > 0 and self.steps % 2 == 0 and self.phase is Phase.WALK
         turn = 0.0
         foot = apex_w[:2]
         if pair_end and len(self.leans) >= 2:
             if gait.goal is not None:
-                pairs = self.result.apex_waypoints
-                pair_len = (float(np.linalg.norm(np.asarray(pairs[-1][:2]) - np.asarray(pairs[-3][:2])))
-                            if len(pairs) >= 3 else 0.0)
+                pts = self.result.apex_waypoints
+                pair_len = (float(np.linalg.norm(np.asarray(pts[-1][:2]) - np.asarray(pts[-3][:2])))
+                            if len(pts) >= 3 else 0.0)
                 if self.steering.arrived(foot, pair_len):
                     self._stop(StopReason.GOAL, f"at the goal: A' {np.round(foot, 3).tolist()} m")
                     return
             turn = self.steering.turn(foot, mean_direction(self.leans[-1], self.leans[-2]))
+        sense = forward_sense(self.kin, phi, gait.hee)
+        t_start = max(ev.t_zero_host + gait.move.timing, now + self.lag)
         if gait.kind == "paper":
             k = self.steps  # waypoint k is the apex after the k-th relocation
-            if k >= len(self.paper_waypoints):
+            if k >= len(self.paper.waypoints):
                 self._stop(StopReason.STEPS, "the paper gait's waypoints are done")
                 return
-            target = self.paper_waypoints[k]
-            prev = self.paper_waypoints[k - 1] if k >= 1 else apex_w
-            sense = forward_sense(self.kin, phi, gait.hee)
-            delta = float(self._paper_sweep)
+            delta = float(self.paper.sweep)
             angle = sense * delta
-            move = self._relocation_to(target, prev, angle, ev, amp, delta, 0.0, contact_w)
+            # the pivot that turns the apex onto the waypoint by `angle` (the chord rule's pivot about G_end)
+            a0, b = apex_w[:2], np.asarray(self.paper.waypoints[k], dtype=float)[:2]
+            c, s = math.cos(angle), math.sin(angle)
+            m = np.array([[1 - c, s], [-s, 1 - c]])
+            pivot = np.linalg.solve(m, b - np.array([c * a0[0] - s * a0[1], s * a0[0] + c * a0[1]]))
+            path = "chord"
         else:
             delta = self.regulator.relocation(amp)
-            angle = forward_sense(self.kin, phi, gait.hee) * delta + turn
-            move = self._relocation(contact_w, angle, ev, amp, delta, turn)
-        if move is None:
+            angle = sense * delta + turn
+            pivot = contact_w[:2]
+            path = gait.move.path
+        rod0, f0 = self._statics(apex_w, psi_zero, phi)
+        move = Relocation(index=self.steps, t_zero=ev.t_zero_host, t_start=t_start, duration=gait.move.duration,
+                          angle=angle, delta=delta, turn=turn, amplitude=amp, path=path, pivot=np.array(pivot),
+                          apex0=apex_w.copy(), rod0=rod0, force0=f0, hole0=self.hole_world(self.tool_hold),
+                          push_mass=gait.move.push_mass if gait.move.push_offset else 0.0,
+                          clearance=self.config.workcell.cage_clearance, tool_rot0=self.tool_hold[:3, :3].copy(),
+                          tool_yaw=angle if gait.move.turn_tool else turn)
+        if not self._plan(move):
             return
         self.move = move
-        self.result.relocations.append({"index": move.index, "t_zero": move.t_zero, "t_start": move.t_start,
-                                        "duration": move.duration, "angle": move.angle, "delta": move.delta, "turn": move.turn,
-                                        "amplitude": move.amplitude, "apex_start": move.apex_start_world.tolist(),
-                                        "apex_end": move.apex_end_world.tolist(),
-                                        "contact": contact_w.tolist()})
-        self.log.event("relocation", now, **self.result.relocations[-1])
+        rec = {"index": move.index, "t_zero": move.t_zero, "t_start": move.t_start, "duration": move.duration,
+               "angle": move.angle, "delta": move.delta, "turn": move.turn, "amplitude": move.amplitude,
+               "apex_start": move.apex0.tolist(), "apex_end": move.apex_end().tolist(),
+               "contact": contact_w.tolist(), "pivot": move.pivot.tolist()}
+        self.result.relocations.append(rec)
+        self.log.event("relocation", now, **rec)
 
-    @property
-    def _paper_sweep(self) -> float:
-        return getattr(self, "paper_sweep", 0.0)
+    def _tool(self, move: Relocation, u: float) -> np.ndarray:
+        """tool0 in the base frame at time fraction u of a move."""
+        rot = _rz(move.tool_yaw * minimum_jerk(u)[0]) @ move.tool_rot0
+        out = np.eye(4)
+        out[:3, :3] = rot
+        out[:3, 3] = self._base(move.hole_at(u)) - rot @ self.tcp
+        return out
 
-    def _relocation(self, contact_w, angle, ev, amp, delta, turn) -> Relocation | None:
-        gait = self.config.gait
-        t_start = max(ev.t_zero_host + gait.move.timing, self.clock.now())
-        pivot = self._world_to_base_xy(contact_w)
-        move = Relocation(index=self.steps, t_zero=ev.t_zero_host, t_start=t_start, duration=gait.move.duration,
-                          angle=angle, delta=delta, turn=turn, pivot=pivot, tool_start=self.tool_hold.copy(),
-                          path=gait.move.path, tool_yaw=turn, tcp=self.tcp, amplitude=amp, apex_start_world=self.apex_world(self.tool_hold),
-                          apex_end_world=np.zeros(3))
-        return self._checked(move)
+    def _plan(self, move: Relocation, n: int = 32) -> bool:
+        """IK along the whole move (and the reach), its joint-path spline, and its duration: stretched (never
+        shortened) so that no joint exceeds `speed_margin` of the speed caps, nor tool0 the TCP cap, at the
+        profile's peak (1.875 x the mean path speed). False (and a WORKSPACE stop) when it cannot be made."""
+        from scipy.interpolate import CubicSpline
 
-    def _relocation_to(self, target_w, prev_w, angle, ev, amp, delta, turn, contact_w) -> Relocation | None:
-        """The paper gait: a straight move of the apex to a fixed waypoint, the tool yawed by `angle`."""
-        gait = self.config.gait
-        t_start = max(ev.t_zero_host + gait.move.timing, self.clock.now())
-        # pick the pivot so that turning the current apex by `angle` about it lands on the waypoint
-        a0 = self.apex_world(self.tool_hold)[:2]
-        b = np.asarray(target_w, dtype=float)[:2]
-        c, s = math.cos(angle), math.sin(angle)
-        # solve (I - R) p = b - R a0 for the pivot p (exists for angle != 0)
-        m = np.array([[1 - c, s], [-s, 1 - c]])
-        pivot_w = np.linalg.solve(m, b - np.array([c * a0[0] - s * a0[1], s * a0[0] + c * a0[1]])) \
-            if abs(angle) > 1e-9 else a0
-        move = Relocation(index=self.steps, t_zero=ev.t_zero_host, t_start=t_start, duration=gait.move.duration,
-                          angle=angle, delta=delta, turn=turn, pivot=self._world_to_base_xy(pivot_w),
-                          tool_start=self.tool_hold.copy(), path="chord", tool_yaw=0.0, tcp=self.tcp, amplitude=amp,
-                          apex_start_world=self.apex_world(self.tool_hold), apex_end_world=np.zeros(3))
-        return self._checked(move)
-
-    def _checked(self, move: Relocation) -> Relocation | None:
-        """IK along the whole move, the reach limit, and the duration: stretched (never shortened) so that no
-        joint exceeds `speed_margin` of the backend's speed caps at the minimum-jerk profile's peak (1.875 x the
-        mean path speed). None (and a WORKSPACE stop) when the move cannot be made."""
         q = self.q_hold
         shoulder = np.array([0.0, 0.0, self.params.d1])
         reach = self.config.workcell.reach
-        qs = []
-        n = 16
-        for s in np.linspace(0.0, 1.0, n + 1):
-            tool = _tool_along(move.tool_start, move.pivot, move.angle, float(s), move.path, move.tool_yaw, self.tcp)
-            if np.linalg.norm(tool[:3, 3] - shoulder) > reach:
-                self._stop(StopReason.WORKSPACE, f"the next relocation leaves the reach ({reach} m) of the arm "
-                                                 f"at {np.round(self.apex_world(tool), 3).tolist()} m")
-                return None
-            try:
-                q = ur10_fast.ik_nearest(tool, q, self.params)
-            except ValueError as exc:
-                self._stop(StopReason.WORKSPACE, f"the next relocation is unreachable: {exc}")
-                return None
-            qs.append(q)
-        qs = np.array(qs)
-        from scipy.interpolate import CubicSpline
-
+        for attempt in range(3):
+            qs, ps = [], []
+            for u in np.linspace(0.0, 1.0, n + 1):
+                tool = self._tool(move, float(u))
+                if np.linalg.norm(tool[:3, 3] - shoulder) > reach:
+                    self._stop(StopReason.WORKSPACE, f"the next relocation leaves the reach ({reach} m) of the arm "
+                                                     f"at {np.round(move.hole_at(float(u)), 3).tolist()} m")
+                    return False
+                try:
+                    q = ur10_fast.ik_nearest(tool, q, self.params)
+                except ValueError as exc:
+                    self._stop(StopReason.WORKSPACE, f"the next relocation is unreachable: {exc}")
+                    return False
+                qs.append(q)
+                ps.append(tool[:3, 3].copy())
+            qs, ps = np.array(qs), np.array(ps)
+            if np.max(np.abs(np.diff(qs, axis=0))) > math.pi / 4:
+                self._stop(StopReason.WORKSPACE, "the next relocation needs an IK branch flip")
+                return False
+            # peak speeds of the samples (the time fraction already carries the minimum-jerk profile)
+            dq = np.max(np.abs(np.diff(qs, axis=0)), axis=0) * n / move.duration
+            dp = float(np.max(np.linalg.norm(np.diff(ps, axis=0), axis=1))) * n / move.duration
+            caps = np.asarray(self.joint_speed_caps, dtype=float) * self.speed_margin
+            ratio = max(float(np.max(dq / caps)), dp / (self.tcp_speed_cap * self.speed_margin))
+            if ratio <= 1.0:
+                break
+            asked = move.duration
+            move.duration *= ratio * 1.02  # the push offset's acceleration term changes with it: re-plan
+            self.log.event("move_stretched", self.clock.now(), duration=move.duration, asked=asked)
+            q = self.q_hold
         move.q_path = CubicSpline(np.linspace(0.0, 1.0, n + 1), qs, axis=0)
-        if np.max(np.abs(np.diff(qs, axis=0))) > math.pi / 4:
-            self._stop(StopReason.WORKSPACE, "the next relocation needs an IK branch flip")
-            return None
-        dq_ds = np.max(np.abs(np.diff(qs, axis=0)), axis=0) * n  # rad per unit of s, per joint
-        caps = np.asarray(self.joint_speed_caps, dtype=float) * self.speed_margin
-        needed = float(np.max(1.875 * dq_ds / caps))
-        if needed > move.duration:
-            self.log.event("move_stretched", self.clock.now(), duration=needed, asked=move.duration)
-            move.duration = needed
-        end = _tool_along(move.tool_start, move.pivot, move.angle, 1.0, move.path, move.tool_yaw, self.tcp)
-        move.apex_end_world = self.apex_world(end)
-        return move
+        return True
 
     # ---- commands ------------------------------------------------------------------------------------------
     def _command(self, now: float) -> np.ndarray | None:
-        gait, sup = self.config.gait, self.config.supervisor
+        sup = self.config.supervisor
         if self.phase is Phase.HOLD:
             est = self.est
             if est is not None and now - self.t_begin > 0.3 and abs(est.phi_dot) > sup.release_speed:
@@ -585,27 +621,32 @@ class RockWalkController:
         if t < move.t_start:
             return self.q_hold
         q = move.q_at(t)
-        moving = t <= move.t_end
         self.estimator.apex_moving(now <= move.t_end + self.lag)
-        if not moving:  # the move is over: hold its end
+        if t > move.t_end:  # the move is over: hold its end
             self.move_start, self.move_end = move.t_start, move.t_end
-            self.tool_hold = move.tool_at(move.t_end)
             self.q_hold = move.q_at(move.t_end)
+            self.tool_hold = self._tool(move, 1.0)
+            self.apex_w = move.apex_end()
             self.move = None
-            self.estimator.apex_moving(False)
         return q
 
     def _kick(self, now: float) -> None:
+        """Swing-up: one relocation from rest (the counter-roll starts the rocking)."""
         gait = self.config.gait
         self.swing_up_kicked = True
         self.result.t_release = now
-        apex_w = self.apex_world(self.tool_hold)
-        conf = self.kin.configuration(np.array([apex_w[0], apex_w[1], gait.hee]), self.psi, 0.0)
+        apex_w = self.apex_w
+        conf = self._configuration(apex_w, self.psi, 0.0)
         contact_w = np.array([conf.contact[0], conf.contact[1], self.config.workcell.floor_height])
         angle = forward_sense(self.kin, -1e-3, gait.hee) * self.config.swing_up.kick
-        ev = ZeroVelocityEvent("kick", now, now, 0.0, 0)
-        move = self._relocation(contact_w, angle, ev, 0.0, abs(angle), 0.0)
-        if move is not None:
+        rod0, f0 = self._statics(apex_w, self.psi, 0.0)
+        move = Relocation(index=0, t_zero=now, t_start=now + self.lag, duration=gait.move.duration, angle=angle,
+                          delta=abs(angle), turn=0.0, amplitude=0.0, path=gait.move.path, pivot=contact_w[:2].copy(),
+                          apex0=apex_w.copy(), rod0=rod0, force0=f0, hole0=self.hole_world(self.tool_hold),
+                          push_mass=gait.move.push_mass if gait.move.push_offset else 0.0,
+                          clearance=self.config.workcell.cage_clearance, tool_rot0=self.tool_hold[:3, :3].copy(),
+                          tool_yaw=angle if gait.move.turn_tool else 0.0)
+        if self._plan(move):
             self.move = move
             self.t_last_zero = now
             self.log.event("kick", now, angle=angle, contact=contact_w.tolist())
@@ -636,9 +677,9 @@ class RockWalkController:
             pass
 
     def _settle(self, now: float) -> None:
-        """FINISH: hold the last target until settled; ABORT: the arm ramps down. Then DONE."""
+        """FINISH: let a running move end, then hold; ABORT: the arm ramps down. Then DONE."""
         if self.phase is Phase.FINISH and self.q_hold is not None and not self._stopped:
-            if self.move is not None:  # let a running move end
+            if self.move is not None:
                 q = self._command(now)
                 if q is not None:
                     try:
@@ -674,8 +715,10 @@ class RockWalkController:
                 row[f"target_q{i}"] = st.target_q[i]
             for i, k in enumerate(("x", "y", "z", "rx", "ry", "rz")):
                 row[f"tcp_{k}"] = st.tcp_pose[i]
-        apex_cmd = self.apex_world(self.tool_hold) if self.move is None else self.apex_world(
-            self.move.tool_at(min(now + self.lag, self.move.t_end)))
+        if self.move is not None and now + self.lag >= self.move.t_start:
+            apex_cmd = self.move.apex_at(min(max((now + self.lag - self.move.t_start) / self.move.duration, 0.0), 1.0))
+        else:
+            apex_cmd = self.apex_w if self.apex_w is not None else (math.nan,) * 3
         row["apex_cmd_x"], row["apex_cmd_y"], row["apex_cmd_z"] = (float(v) for v in apex_cmd)
         if est is not None:
             row.update(est_phi=est.phi, est_theta=est.theta, est_psi=self.psi, est_phi_dot=est.phi_dot)

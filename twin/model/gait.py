@@ -1,30 +1,32 @@
 """The rock-and-walk gait rule the controller follows and the gait prediction simulates (pure math).
 
 A *step* is one passive swing: the object leaves a turning point (rocking velocity zero) on one side and rocks
-through phi = 0 to the turning point on the other side, while the arm holds the apex A still. At the turning
-point that ends a step, the arm *relocates* A: it turns A about the vertical through the current contact G by the
+through phi = 0 to the turning point on the other side, while the arm holds the apex A still. At the zero that
+ends a step, the arm *relocates* A: it turns A about the vertical through the current contact G by the
 relocation angle Delta (the ICRA rule turns it by minus the step's swept angle; docs/sources.md s4), in the sense
 that walks the object forward, with a minimum-jerk profile over `move.duration`, starting `move.timing` seconds
-after the predicted zero (negative: before it).
+after the predicted zero.
 
-Amplitude. The *amplitude* of a step is |phi| at the zero that ends it: the instant the relocation is aimed at,
-where the IMU reads the object at rest and the arm is still. (During a relocation the object counter-rolls: the
-rim angle first moves outward, by about 0.6 Delta for a fast move -- docs/sources.md s10 --, so the turning point
-that starts the next swing lies beyond the amplitude of the step that ended; `release` angles are reported
-separately.)
+Amplitude. During a relocation the object counter-rolls: its rim angle moves further out, by about 0.6 Delta
+for a fast move (docs/sources.md s10), before it swings back. So a step -- from one zero to the next -- has two
+turning points on its near side and one on its far side: the *arrival* a (|phi| at the zero the relocation is
+aimed at) and the peak the counter-roll reaches. The step's *amplitude* is the largest |phi| it reaches, the
+oscillation's amplitude in the usual sense and the paper's arc BX at release (the angle the next passive swing
+starts from). For a move that starts well after the zero (the object already swinging back) there is no second
+peak and the amplitude is the arrival itself.
 
 Why the amplitude must be regulated. A relocation that walks forward pumps the rocking (the counter-roll lifts
-the object further from phi = 0 while it is at rest), the damping takes energy out, and for a fixed Delta the
-amplitude settles where the two balance. The step map of the 3D model with a moving apex
-(twin.model.prediction) is close to linear over the useful range,
+the object further from phi = 0 while it is near rest), the damping takes energy out, and for a fixed Delta the
+amplitude settles where the two balance. The one-step map of the 3D model with a moving apex
+(twin.model.prediction), from the arrival a_k at zero k and the relocation Delta_k made there to the amplitude
+of the coming step, is close to linear over the useful range:
 
-    A_{k+1} - A* = d (A_k - A*) + g (Delta_k - Delta*)   (A_k: amplitude of step k, Delta_k: the relocation
-                                                            that ends it, Delta*: the one that holds A*)
+    A_{k+1} - A* = d (a_k - a*) + g (Delta_k - Delta*)     ((a*, Delta*): the steady gait of amplitude A*)
 
-with d about the free decay per rock and g the pumping per radian of relocation. The regulator inverts it
-(deadbeat feedforward) and adds an integral term on the amplitude error for what the model gets wrong:
+The regulator inverts it (deadbeat feedforward from the arrival, which the IMU reads at rest and the arm
+still) and adds an integral term on the measured amplitudes for what the model gets wrong:
 
-    Delta_k = clip(Delta* - d (A_k - A*) / g + k_i sum_j (A* - A_j), delta_min, delta_max).
+    Delta_k = clip(Delta* - k_db d (a_k - a*) / g + k_i sum_j (A* - A_j), delta_min, delta_max).
 
 Steering. Over a pair of steps the sideways motion cancels and the apex foot A' advances along the mean lean
 direction; a turn is added to the relocation that ends each pair (as the planner's `turn_per_pair`), either
@@ -65,26 +67,44 @@ class MoveConfig:
     """How the apex is relocated. Seconds and radians."""
 
     path: str = "arc"  # "arc": about the vertical through the contact; "chord": the straight line to the same end
-    duration: float = 0.4  # s, minimum-jerk move
-    timing: float = 0.0  # s, move start relative to the predicted zero (negative: before it)
+    # s, minimum-jerk move. 0.8 s (measured in the twin at Table I row 1, docs/gait.md): a slower move pumps less
+    # per degree of relocation, so the regulator holds the amplitude with larger relocations (longer steps),
+    # and it keeps the joints under the default speed caps (a 0.4 s move with the relocation that holds 14 deg
+    # needs twice them)
+    duration: float = 0.8
+    # s, when the arm starts moving the apex after the predicted zero (>= 0: a lead pumps more and was slower
+    # in every measurement, and the step map is defined from the zero on). After the
+    # zero, into the early return swing, the counter-roll lifts the object less: 0.15 s lets the relocation that
+    # holds 14 deg grow from 10 to 16 deg (faster walking) at the cost of longer steps and higher joint speeds
+    timing: float = 0.0
+    # place the ring where the holding force presses the rod (twin.model.statics): the apex follows the path at
+    # the rod; without it the rod crosses the hole during fast moves and slides along its axis (AB drifts)
+    push_offset: bool = True
+    push_mass: float = 0.3  # kg, the part of the object's mass the apex accelerates (measured in the twin)
+    turn_tool: bool = False  # turn the tool with the whole relocation (not only with the steering turns)
 
     def __post_init__(self):
         if self.path not in PATHS:
             raise ValueError(f"gait move path must be one of {PATHS}, got {self.path!r}")
         _finite("move duration (s)", self.duration, 0.05, 2.0)
-        _finite("move timing (s)", self.timing, -1.0, 1.0)
+        _finite("move timing (s)", self.timing, 0.0, 1.0)
+        _finite("move push_mass (kg)", self.push_mass, 0.0, 10.0)
 
 
 @dataclass(frozen=True)
 class RegulatorConfig:
     """Amplitude regulation: inversion of the model's step map plus integral action."""
 
+    # fraction of the deadbeat feedback d/g the regulator applies (1: cancel an amplitude error in one step if
+    # the model's map were exact; the twin's gain is 10-20 % off it, so less is more robust)
+    deadbeat: float = 0.6
     integral: float = 0.3  # k_i, rad of relocation per rad of accumulated amplitude error
     delta_min: float = 0.0  # rad
     delta_max: float = math.radians(20.0)  # rad
     integral_limit: float = math.radians(6.0)  # |k_i sum e| is capped here (anti-windup), rad of relocation
 
     def __post_init__(self):
+        _finite("regulator deadbeat", self.deadbeat, 0.0, 1.5)
         _finite("regulator integral", self.integral, 0.0, 5.0)
         _finite("regulator delta_min (rad)", self.delta_min, 0.0, math.radians(40))
         _finite("regulator delta_max (rad)", self.delta_max, self.delta_min, math.radians(40))
@@ -127,6 +147,11 @@ class GaitConfig:
     steering: SteeringConfig = field(default_factory=SteeringConfig)
     lookahead_time: float = 0.03  # s, servo_j lookahead while walking (0.03..0.2)
     servo_gain: float = 1000.0  # servo_j gain while walking (100..2000)
+    # the speed caps the gait is planned for: the safety filter's (bridge.safety.SafetyConfig), a fraction of the
+    # UR10's joint speed maxima and a TCP speed; a gait that needs more says so here, and a live run refuses it
+    # unless the operator raises the robot's caps to match
+    speed_fraction: float = 0.25
+    tcp_speed_max: float = 0.5  # m/s
 
     def __post_init__(self):
         if self.kind not in KINDS:
@@ -151,6 +176,8 @@ class GaitConfig:
             object.__setattr__(self, "goal", (float(g[0]), float(g[1])))
         _finite("lookahead_time (s)", self.lookahead_time, 0.03, 0.2)
         _finite("servo_gain", self.servo_gain, 100.0, 2000.0)
+        _finite("speed_fraction", self.speed_fraction, 0.0, 1.0, open_lo=True)
+        _finite("tcp_speed_max (m/s)", self.tcp_speed_max, 0.0, 3.0, open_lo=True)
 
     def with_(self, **changes) -> "GaitConfig":
         import dataclasses
@@ -218,31 +245,32 @@ def rotate_about(p, centre, angle: float) -> np.ndarray:
 # ---- amplitude regulation ---------------------------------------------------------------------------------------
 @dataclass(frozen=True)
 class StepMap:
-    """The one-step map linearised at an operating point (radians):
+    """The one-step map linearised at an operating point (radians): a step's amplitude (its largest |phi|, the
+    counter-roll's peak after the relocation included) from the arrival a at the zero before it (|phi| there)
+    and the relocation Delta made at that zero,
 
-        A_{k+1} = amplitude + decay (A_k - amplitude) + gain (Delta_k - delta),
+        A' = amplitude + decay (a - arrival) + gain (Delta - delta),
 
-    where `delta` is the relocation that holds `amplitude` (twin.model.prediction.fit_step_map)."""
+    where (arrival, delta) is the steady gait whose steps have `amplitude` (twin.model.prediction.fit_step_map)."""
 
     decay: float
     gain: float
     amplitude: float
+    arrival: float
     delta: float
 
-    def next_amplitude(self, amplitude_now: float, delta: float) -> float:
-        return self.amplitude + self.decay * (amplitude_now - self.amplitude) + self.gain * (delta - self.delta)
+    def next_amplitude(self, arrival: float, delta: float) -> float:
+        return self.amplitude + self.decay * (arrival - self.arrival) + self.gain * (delta - self.delta)
 
-    def fixed_point(self, delta: float) -> float:
-        if self.decay >= 1:
-            return math.inf
-        return self.amplitude + self.gain * (delta - self.delta) / (1.0 - self.decay)
-
-    def delta_for(self, amplitude_now: float, amplitude_next: float) -> float:
-        return self.delta + (amplitude_next - self.amplitude - self.decay * (amplitude_now - self.amplitude)) / self.gain
+    def delta_for(self, arrival: float, amplitude: float) -> float:
+        """The relocation that makes the next step's amplitude `amplitude` from `arrival`."""
+        return self.delta + (amplitude - self.amplitude - self.decay * (arrival - self.arrival)) / self.gain
 
 
 class AmplitudeRegulator:
-    """Chooses each relocation angle from the amplitude measured at the zero that ends the step (see module)."""
+    """Chooses each relocation angle at a zero (see the module docstring): the step map inverted at its
+    operating point from the arrival at that zero (feedforward; its feedback part scaled by `deadbeat`), plus
+    an integral of the measured amplitudes' error."""
 
     def __init__(self, target: float, step_map: StepMap, config: RegulatorConfig | None = None):
         self.target = float(target)
@@ -251,13 +279,17 @@ class AmplitudeRegulator:
         self.integral = 0.0  # k_i sum e, rad of relocation
         self.last_error = 0.0
 
-    def relocation(self, amplitude: float) -> float:
-        """Relocation angle magnitude (rad) for a step that ended at `amplitude` (rad)."""
+    def relocation(self, arrival: float, amplitude: float | None = None) -> float:
+        """Relocation angle magnitude (rad) at a zero with |phi| = arrival; `amplitude`: the measured
+        amplitude of the step that ended there (its largest |phi|), for the integral (None: no update)."""
         cfg = self.config
-        e = self.target - float(amplitude)
-        self.last_error = e
-        self.integral = max(-cfg.integral_limit, min(cfg.integral_limit, self.integral + cfg.integral * e))
-        delta = self.map.delta_for(amplitude, self.target) + self.integral
+        if amplitude is not None:
+            e = self.target - float(amplitude)
+            self.last_error = e
+            self.integral = max(-cfg.integral_limit, min(cfg.integral_limit, self.integral + cfg.integral * e))
+        m = self.map
+        delta = m.delta + cfg.deadbeat * (m.delta_for(arrival, self.target) - m.delta)
+        delta += self.integral
         return max(cfg.delta_min, min(cfg.delta_max, delta))
 
 

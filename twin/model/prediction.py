@@ -74,8 +74,8 @@ class _Swing:
 class PredictedStep:
     index: int
     t_zero: float  # s, the zero ending the step
-    amplitude: float  # rad, |phi| at that zero
-    release: float  # rad, largest |phi| on the release side after the previous relocation (or the start)
+    amplitude: float  # rad, the step's largest |phi| (from the zero before it, the counter-roll included)
+    arrival: float  # rad, |phi| at the zero ending it
     delta: float  # rad, magnitude of the relocation that ends the step (0 for the last)
     turn: float  # rad, turn added to it
     apex: np.ndarray  # (3,) apex held during the step
@@ -127,7 +127,8 @@ class PredictedGait:
                 "predicted_amplitude_deg_mean": math.degrees(float(np.mean(late))) if len(late) else math.nan,
                 "predicted_amplitude_deg_sd": math.degrees(float(np.std(late))) if len(late) else math.nan,
                 "step_map": {"decay": self.step_map.decay, "gain": self.step_map.gain,
-                             "amplitude_rad": self.step_map.amplitude, "delta_rad": self.step_map.delta},
+                             "amplitude_rad": self.step_map.amplitude, "arrival_rad": self.step_map.arrival,
+                             "delta_rad": self.step_map.delta},
                 "stopped_because": self.stopped_because}
 
 
@@ -137,39 +138,43 @@ def model_for(gait: GaitConfig, preset: ObjectPreset | str | None = None, dampin
 
 
 # ---- one step of the map ------------------------------------------------------------------------------------
-def _one_step(model: RockingModel, gait: GaitConfig, amplitude: float, delta: float, *, rtol: float = FIT_RTOL,
-              atol: float = FIT_ATOL) -> float:
-    """|phi| at the zero ending the next step, from a zero at -amplitude (at rest) relocated by delta."""
+def _one_step(model: RockingModel, gait: GaitConfig, arrival: float, delta: float, *, rtol: float = FIT_RTOL,
+              atol: float = FIT_ATOL) -> tuple[float, float]:
+    """From a zero at phi = -arrival (at rest), relocated by delta: (the amplitude of the coming step -- the
+    largest |phi| until the zero on the far side, the counter-roll's peak included --, |phi| at that zero)."""
     tol = {"rtol": rtol, "atol": atol}
     kin, h = model.kin, gait.hee
     apex = np.array([0.0, 0.0, h])
-    phi = -amplitude
+    phi = -arrival
     psi = kin.psi_for_lean(phi, h, 0.0)
-    t_zero, y_zero = 0.0, np.array([psi, phi, 0.0])
+    y_zero = np.array([psi, phi, 0.0])
     timing = gait.move.timing
-    if timing < 0:  # the state |timing| before the zero: integrate the held swing backwards
-        back = _Swing(model, FixedApex(tuple(apex)), 0.0, y_zero, timing, **tol)
-        t_start, y_start = timing, back.y(timing)
-    else:
-        t_start, y_start = 0.0, y_zero
-        if timing > 0:
-            fwd = _Swing(model, FixedApex(tuple(apex)), 0.0, y_zero, timing, **tol)
-            t_start, y_start = timing, fwd.y(timing)
+    t_start, y_start = 0.0, y_zero
+    if timing > 0:
+        wait = _Swing(model, FixedApex(tuple(apex)), 0.0, y_zero, timing, **tol)
+        t_start, y_start = timing, wait.y(timing)
     g = kin.configuration(apex, psi, phi).contact
     mv = relocation_move(apex, g[:2], forward_sense(kin, phi, h) * delta, t_start, gait.move)
     t_end = t_start + gait.move.duration
     seg = _Swing(model, mv, t_start, y_start, t_end, **tol)
     after = mv(t_end + 1.0)[0]
     rest = _Swing(model, FixedApex(tuple(after)), t_end, seg.y(t_end), t_end + 10.0, stop_side=-np.sign(phi), **tol)
-    # the turning point just after the move may still lie on the near side: the zero we want is on the far side
-    return abs(float(rest.y(rest.t_end)[1]))
+    peak = max(arrival, _peak(seg, t_start, t_end), _peak(rest, t_end, rest.t_end))
+    return peak, abs(float(rest.y(rest.t_end)[1]))
+
+
+def _peak(seg: "_Swing", t0: float, t1: float, n: int = 80) -> float:
+    if t1 <= t0:
+        return 0.0
+    return float(np.max(np.abs(seg.sol.sol(np.linspace(t0, t1, n))[1])))
 
 
 def fit_step_map(model: RockingModel, gait: GaitConfig, *, d_amp: float = math.radians(0.5),
                  d_delta: float = math.radians(0.5)) -> StepMap:
-    """Linearise the one-step map at the operating point: Delta* holding A* = gait.rock (secant iterations),
-    then d = dF/dA and g = dF/dDelta there (central differences). Memoised: a pure function of the model's
-    preset, AB and damping and of the gait's geometry, amplitude and move."""
+    """The step map linearised at the operating point: the relocation Delta* and the arrival a* of the steady
+    gait whose steps have the amplitude A* = gait.rock (secant on Delta, fixed-point iteration on a), then
+    d = dA'/da and g = dA'/dDelta there (central differences). Memoised: a pure function of the model's preset,
+    AB and damping and of the gait's geometry, amplitude and move."""
     if model.hee is not None and abs(model.hee - gait.hee) > 1e-12:
         raise ValueError(f"the model's hee ({model.hee} m) is not the gait's ({gait.hee} m)")
     return _fit_cached(model.preset, float(model.ab), float(model.damping), float(model.g), gait.hee, gait.rock,
@@ -184,24 +189,38 @@ def _fit_cached(preset: ObjectPreset, ab: float, damping: float, g: float, hee: 
     return _fit_step_map(model, gait, d_amp, d_delta)
 
 
+def _delta_for_peak(model, gait, arrival: float, target: float, guess: float) -> float:
+    d0, d1 = guess, guess + math.radians(2.0)
+    f0 = _one_step(model, gait, arrival, d0)[0] - target
+    f1 = _one_step(model, gait, arrival, d1)[0] - target
+    for _ in range(20):
+        if abs(f1) < 1e-7 or f1 == f0:
+            break
+        d0, d1, f0 = d1, min(max(0.0, d1 - f1 * (d1 - d0) / (f1 - f0)), math.radians(40.0)), f1
+        f1 = _one_step(model, gait, arrival, d1)[0] - target
+    return d1
+
+
 def _fit_step_map(model: RockingModel, gait: GaitConfig, d_amp: float, d_delta: float) -> StepMap:
     target = gait.rock
-    d0 = math.radians(6.0)
-    f0 = _one_step(model, gait, target, d0) - target
-    d1 = math.radians(9.0)
-    f1 = _one_step(model, gait, target, d1) - target
+    arrival = target * model.linearised_damped()["decay_per_rock"] if model.damping > 0 else target
+    delta = math.radians(8.0)
     for _ in range(12):
-        if abs(f1) < 1e-6 or f1 == f0:
+        delta = _delta_for_peak(model, gait, arrival, target, delta)
+        nxt = _one_step(model, gait, arrival, delta)[1]
+        if abs(nxt - arrival) < 1e-6:
+            arrival = nxt
             break
-        d0, d1, f0 = d1, max(0.0, d1 - f1 * (d1 - d0) / (f1 - f0)), f1
-        f1 = _one_step(model, gait, target, d1) - target
-    ds = d1
-    gain = (_one_step(model, gait, target, ds + d_delta) - _one_step(model, gait, target, ds - d_delta)) / (2 * d_delta)
-    decay = (_one_step(model, gait, target + d_amp, ds) - _one_step(model, gait, target - d_amp, ds)) / (2 * d_amp)
+        arrival = nxt
+    gain = (_one_step(model, gait, arrival, delta + d_delta)[0]
+            - _one_step(model, gait, arrival, delta - d_delta)[0]) / (2 * d_delta)
+    decay = (_one_step(model, gait, arrival + d_amp, delta)[0]
+             - _one_step(model, gait, arrival - d_amp, delta)[0]) / (2 * d_amp)
     if not gain > 0:
         raise ValueError(f"the gait's relocation does not pump the rocking at {math.degrees(target):.1f} deg "
                          f"(step-map gain {gain:.3g}): no regulation possible with this move")
-    return StepMap(decay=float(decay), gain=float(gain), amplitude=float(target), delta=float(ds))
+    return StepMap(decay=float(decay), gain=float(gain), amplitude=float(target), arrival=float(arrival),
+                   delta=float(delta))
 
 
 # ---- the whole gait --------------------------------------------------------------------------------------------
@@ -232,7 +251,7 @@ def predict(gait: GaitConfig, *, preset: ObjectPreset | str | None = None, dampi
         traces_apex.append(np.array([apex_fn(tt)[0] for tt in ts]))
 
     steps: list[PredictedStep] = []
-    release = phi0
+    running = abs(phi0)  # largest |phi| since the last zero (the release, for the first step)
     stopped = "steps"
     foot_history: list[np.ndarray] = []
     leans: list[float] = []
@@ -245,12 +264,13 @@ def predict(gait: GaitConfig, *, preset: ObjectPreset | str | None = None, dampi
             break
         tz = swing.t_end
         yz = swing.y(tz)
-        amp = abs(float(yz[1]))
+        arrival = abs(float(yz[1]))
+        amp = max(running, _peak(swing, t, tz), arrival)
         conf = kin.configuration(apex, float(yz[0]), float(yz[1]))
         last = k == n_steps - 1
         foot_history.append(apex[:2].copy())
         turn = 0.0
-        delta = 0.0 if last else reg.relocation(amp)
+        delta = 0.0 if last else reg.relocation(arrival, amp)
         leans.append(lean_direction(conf.contact, apex))
         if not last and k % 2 == 1:
             turn = steer.turn(apex, mean_direction(leans[-1], leans[-2]))
@@ -259,29 +279,25 @@ def predict(gait: GaitConfig, *, preset: ObjectPreset | str | None = None, dampi
             if steer.arrived(apex, pair):
                 last = True
                 stopped = "goal"
-        steps.append(PredictedStep(index=k, t_zero=tz, amplitude=amp, release=release, delta=0.0 if last else delta,
+        steps.append(PredictedStep(index=k, t_zero=tz, amplitude=amp, arrival=arrival, delta=0.0 if last else delta,
                                    turn=0.0 if last else turn, apex=apex.copy(), contact=conf.contact))
+        record(swing, t, tz, held)
         if last:
-            record(swing, t, tz, held)
             break
-        timing = gait.move.timing
-        t_start = tz + timing
-        if timing <= 0:
-            record(swing, t, t_start, held)
-            y_start = swing.y(t_start) if t_start >= t else y
-            t_start = max(t_start, t)
-        else:
+        running = arrival
+        t_start = tz + gait.move.timing
+        y_start = yz
+        if t_start > tz:
             wait = _Swing(model, held, tz, yz, t_start)
-            record(swing, t, tz, held)
             record(wait, tz, t_start, held)
+            running = max(running, _peak(wait, tz, t_start))
             y_start = wait.y(t_start)
         sense = forward_sense(kin, float(yz[1]), h)
         mv = relocation_move(apex, conf.contact[:2], sense * delta + turn, t_start, gait.move)
         t_end = t_start + gait.move.duration
         seg = _Swing(model, mv, t_start, y_start, t_end)
         record(seg, t_start, t_end, mv)
-        ys = seg.sol.sol(np.linspace(t_start, t_end, 60))
-        release = float(np.max(np.abs(ys[1])))
+        running = max(running, _peak(seg, t_start, t_end))
         apex = np.array(mv(t_end + 1.0)[0], dtype=float)
         t, y = t_end, seg.y(t_end)
         if not (abs(y[1]) < kin.max_rocking_angle(h) and math.isfinite(y[1])):
