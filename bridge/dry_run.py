@@ -29,7 +29,9 @@ from twin.control.config import ControllerConfig, Workcell
 from twin.control.controller import ControllerResult, RockWalkController
 from twin.model.gait import GaitConfig
 from twin.robot.interfaces import CB3_PERIOD, E_SERIES_PERIOD, ImuSample
+from twin.model.kinematics import euler_from_rotation
 from twin.runs.folder import RunWriter
+from twin.sim.dissipation import rim_lowest_point
 from twin.sim.hand import Hand
 from twin.sim.imu import SimImu, SimImuConfig
 from twin.sim.scene import Scene
@@ -62,37 +64,32 @@ class DryRunConfig:
     predict: bool = True  # run the model's gait prediction for the summary
 
 
-class _SceneImuFeed:
-    """The scene's simulated IMU as an Imu: samples delivered so far, oldest first; read() never waits (in
-    simulation time nothing arrives between two steps). `fail_at`: from that time on nothing is delivered."""
+class LinkFailure:
+    """The IMU as the controller sees it: the scene's SceneImu, with a link that can die at `fail_at` (from then
+    on nothing is delivered, as when a serial cable is pulled: the reader just stops getting lines)."""
 
-    def __init__(self, scene: Scene):
-        self._scene = scene
-        self._i = 0
-        self.fail_at: float | None = None
+    def __init__(self, imu, fail_at: float | None = None):
+        self._imu = imu
+        self.fail_at = fail_at
 
     def read(self, timeout: float | None = None) -> ImuSample | None:
-        buf = self._scene.imu_samples
-        if self._i < len(buf):
-            s = buf[self._i]
-            if self.fail_at is not None and s.t_host >= self.fail_at:
-                return None
-            self._i += 1
-            return s
-        return None
+        s = self._imu.read(timeout)
+        if s is not None and self.fail_at is not None and s.t_host >= self.fail_at:
+            return None
+        return s
 
     def samples(self):
         while (s := self.read()) is not None:
             yield s
 
     def close(self) -> None:
-        pass
+        self._imu.close()
 
 
 class World:
     """What happens around the controller between its periods: the hand, injected faults."""
 
-    def __init__(self, scene: Scene, cfg: DryRunConfig, hand: Hand | None, imu: _SceneImuFeed, video=None):
+    def __init__(self, scene: Scene, cfg: DryRunConfig, hand: Hand | None, imu: LinkFailure, video=None):
         self.scene, self.cfg, self.hand, self.imu = scene, cfg, hand, imu
         self.video = video
         self.robot: PyBulletRobot | None = None
@@ -143,12 +140,8 @@ class TruthLog:
         self._last_step = 0
 
     def signal(self, row: dict) -> None:
-        from twin.sim.dissipation import rim_lowest_point
-
         s = self.scene
-        pos, rot = s._body_pose()  # noqa: SLF001 -- the scene's body pose in the geometry frame
-        from twin.model.kinematics import euler_from_rotation
-
+        pos, rot = s.body_pose()
         psi, theta, phi = euler_from_rotation(rot)
         apex = pos + rot @ s.kin.apex_body
         g = rim_lowest_point(pos, rot, s.geometry.rim_radius)
@@ -250,8 +243,7 @@ def run_dry(cfg: DryRunConfig, out: str | Path, *, progress: bool = True, gui: b
         if gait.goal is None:
             _check_reachable(ccfg, scene, gait, start_xy, prediction)
         imu_cfg = dataclasses.replace(cfg.imu, seed=cfg.seed)
-        scene.attach_imu(SimImu(imu_cfg))
-        imu = _SceneImuFeed(scene)
+        imu = LinkFailure(scene.attach_imu(SimImu(imu_cfg)))
         recorder = None
         if video is not None:
             from twin.sim.video import VideoRecorder
@@ -294,13 +286,7 @@ def run_dry(cfg: DryRunConfig, out: str | Path, *, progress: bool = True, gui: b
             previous = None
         result = ctl.result
         try:
-            while ctl.phase.value != "done":
-                ctl.step()
-                if scene.time > max_time:
-                    ctl._stop(__import__("twin.control.controller", fromlist=["StopReason"]).StopReason.STALL,
-                              f"the run exceeded its time limit of {max_time:.0f} s")
-        except KeyboardInterrupt:
-            ctl.run()  # the controller stops the arm and settles
+            ctl.run(max_time=max_time)
         finally:
             if previous is not None:
                 signal.signal(signal.SIGTERM, previous)

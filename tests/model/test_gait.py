@@ -46,53 +46,59 @@ def test_relocation_move_arc_and_chord():
     assert u[0] * w[1] - u[1] * w[0] == pytest.approx(0.0, abs=1e-12)
 
 
-def test_step_map_inversion_and_fixed_point():
-    m = StepMap(decay=0.69, gain=0.56, amplitude=0.244, delta=0.128)
-    for a, d in [(0.1, 0.2), (0.3, 0.05), (0.244, 0.128)]:
-        nxt = m.next_amplitude(a, d)
+def test_step_map_inversion():
+    m = StepMap(decay=0.67, gain=0.48, amplitude=0.244, arrival=0.244, delta=0.172)
+    for a, d in [(0.1, 0.2), (0.3, 0.05), (0.244, 0.172)]:
+        nxt = m.next_arrival(a, d)
         assert m.delta_for(a, nxt) == pytest.approx(d, abs=1e-12)
-    assert m.fixed_point(0.128) == pytest.approx(0.244)
-    assert m.next_amplitude(m.fixed_point(0.2), 0.2) == pytest.approx(m.fixed_point(0.2))
+    assert m.next_arrival(m.arrival, m.delta) == pytest.approx(m.arrival)
 
 
-def test_regulator_deadbeat_on_its_own_map_and_clipped():
-    m = StepMap(decay=0.69, gain=0.56, amplitude=0.244, delta=0.128)
-    reg = AmplitudeRegulator(0.244, m, RegulatorConfig(integral=0.0))
-    a = 0.15
-    for _ in range(3):  # on the linear map it models, one relocation restores the amplitude
-        a = m.next_amplitude(a, reg.relocation(a))
-        assert a == pytest.approx(0.244, abs=1e-12)
+def test_regulator_deadbeat_on_its_own_map_integral_and_clipping():
+    m = StepMap(decay=0.67, gain=0.48, amplitude=0.244, arrival=0.24, delta=0.172)
+    reg = AmplitudeRegulator(0.244, m, RegulatorConfig(deadbeat=1.0, integral=0.0))
+    for a in (0.18, 0.2, 0.26):  # on the linear map it models, one relocation restores the arrival
+        assert m.next_arrival(a, reg.relocation(a)) == pytest.approx(m.arrival, abs=1e-12)
+    half = AmplitudeRegulator(0.244, m, RegulatorConfig(deadbeat=0.5, integral=0.0))
+    d = half.relocation(0.18)
+    assert d - m.delta == pytest.approx(0.5 * (reg.relocation(0.18) - m.delta))
     reg = AmplitudeRegulator(0.244, m, RegulatorConfig(integral=0.3, delta_max=0.3, integral_limit=0.05))
     assert reg.relocation(0.0) == pytest.approx(0.3)  # far too small: clipped at delta_max
     for _ in range(50):
-        reg.relocation(0.0)
+        reg.relocation(0.24, amplitude=0.1)  # measured extremes far too small
     assert reg.integral == pytest.approx(0.05)  # anti-windup
+    before = reg.integral
+    reg.relocation(0.24)  # no measurement: the integral is left alone
+    assert reg.integral == before
 
 
 def test_one_step_without_relocation_is_the_damped_free_swing():
     """Delta = 0: the one-step map is the free swing from one turning point to the next; at a small amplitude
-    the amplitude ratio is the damped linearised model's decay per rock, exp(-sigma T_d / 2)."""
+    the arrival ratio is the damped linearised model's decay per rock, exp(-sigma T_d / 2), and the step's
+    amplitude is the turning point it starts from."""
     model = RockingModel(PRESET, 1.35, 1.26, damping=0.0703)
     gait = GaitConfig()
     a0 = math.radians(1.0)
-    ratio = _one_step(model, gait, a0, 0.0) / a0
-    assert ratio == pytest.approx(model.linearised_damped()["decay_per_rock"], rel=2e-3)
+    peak, arrival = _one_step(model, gait, a0, 0.0)
+    assert arrival / a0 == pytest.approx(model.linearised_damped()["decay_per_rock"], rel=2e-3)
+    assert peak == pytest.approx(a0, rel=1e-9)
     loss_free = RockingModel(PRESET, 1.35, 1.26, damping=0.0)
-    assert _one_step(loss_free, gait, math.radians(14.0), 0.0) == pytest.approx(math.radians(14.0), rel=1e-6)
+    assert _one_step(loss_free, gait, math.radians(14.0), 0.0)[1] == pytest.approx(math.radians(14.0), rel=1e-6)
 
 
 def test_relocations_pump_the_rocking():
-    """The counter-roll: a forward relocation raises the next amplitude (the step-map gain is positive), and
-    more so for a larger relocation; the fitted map reproduces the one-step map near its operating point."""
+    """The counter-roll: a forward relocation raises the next arrival (the map's gain is positive), more so for a
+    larger one; at the fitted operating point the steady gait repeats itself with extremes of A*."""
     model = RockingModel(PRESET, 1.35, 1.26, damping=0.0703)
     gait = GaitConfig()
     sm = fit_step_map(model, gait)
-    assert sm.gain > 0.3 and 0.5 < sm.decay < 0.9
-    a = gait.rock
-    assert _one_step(model, gait, a, sm.delta) == pytest.approx(a, abs=1e-5)
+    assert sm.gain > 0.1 and 0.3 < sm.decay < 1.0
+    extreme, arrival = _one_step(model, gait, sm.arrival, sm.delta)
+    assert extreme == pytest.approx(gait.rock, abs=1e-5) and arrival == pytest.approx(sm.arrival, abs=1e-5)
     for d in (-0.02, 0.02):
-        got = _one_step(model, gait, a, sm.delta + d)
-        assert got == pytest.approx(sm.next_amplitude(a, sm.delta + d), abs=0.002)
+        got = _one_step(model, gait, sm.arrival, sm.delta + d)[1]
+        assert got == pytest.approx(sm.next_arrival(sm.arrival, sm.delta + d), abs=0.002)
+    assert _one_step(model, gait, sm.arrival, sm.delta + 0.05)[1] > arrival
 
 
 def test_prediction_holds_the_commanded_amplitude_and_walks_along_the_heading():
@@ -101,7 +107,8 @@ def test_prediction_holds_the_commanded_amplitude_and_walks_along_the_heading():
     gait = GaitConfig(steps=24)
     p = predict(gait, damping=0.0703)
     a = p.amplitudes()
-    assert np.all(np.abs(a[6:] - gait.rock) < math.radians(0.5))
+    assert np.all(np.abs(a[10:] - gait.rock) < math.radians(0.3))
+    assert np.all(np.abs(a[-6:] - gait.rock) < math.radians(0.1))
     w = p.waypoints
     for k in range(14, len(w) - 2, 2):
         d = w[k + 2, :2] - w[k, :2]

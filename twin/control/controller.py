@@ -179,7 +179,8 @@ class ControllerResult:
     swing_up_steps: int = 0
     t_release: float | None = None  # host time the walk began (release / swing-up start)
     t_end: float | None = None
-    amplitudes: list[float] = field(default_factory=list)  # rad, |phi| at each step-ending zero
+    arrivals: list[float] = field(default_factory=list)  # rad, |phi| at each step-ending zero (estimated)
+    amplitudes: list[float] = field(default_factory=list)  # rad, each side's extreme while walking (estimated)
     step_zero_times: list[float] = field(default_factory=list)  # host time of each step-ending zero
     relocations: list[dict] = field(default_factory=list)
     apex_waypoints: list[list[float]] = field(default_factory=list)  # world apex held during each step
@@ -267,6 +268,9 @@ class RockWalkController:
         self._stop_at: float | None = None
         self._stopped = False
         self.zero_events = 0
+        self._side = 0.0  # sign of the estimated phi, and its extreme on that side so far
+        self._side_max = 0.0
+        self.last_extreme: float | None = None  # the extreme of the last completed side
 
     # ---- frames and the cage -------------------------------------------------------------------------------
     def hole_world(self, tool_base: np.ndarray) -> np.ndarray:
@@ -302,18 +306,30 @@ class RockWalkController:
         return float(self.apex_w[2] - self.config.workcell.floor_height)
 
     # ---- the loop ------------------------------------------------------------------------------------------
-    def run(self) -> ControllerResult:
+    def run(self, max_time: float | None = None) -> ControllerResult:
+        """Period after period until DONE (`max_time`: the clock time after which the walk is stopped as a stall).
+        Ctrl-C / SIGTERM (a KeyboardInterrupt) stops the arm and settles; a second one ends at once."""
         try:
             while self.phase is not Phase.DONE:
                 self.step()
+                if max_time is not None and self.clock.now() > max_time:
+                    self.abort(StopReason.STALL, f"the run exceeded its time limit of {max_time:.0f} s")
         except KeyboardInterrupt:
-            self._stop(StopReason.INTERRUPTED, "interrupted (Ctrl-C / SIGTERM): the arm was stopped")
+            self.interrupt()
             try:
                 while self.phase is not Phase.DONE:
                     self.step()
             except KeyboardInterrupt:
                 self.phase = Phase.DONE
         return self.result
+
+    def interrupt(self) -> None:
+        """Stop the walk now (Ctrl-C, SIGTERM): the arm is stopped; keep calling step() until DONE to settle."""
+        self._stop(StopReason.INTERRUPTED, "interrupted (Ctrl-C / SIGTERM): the arm was stopped")
+
+    def abort(self, why: StopReason, message: str) -> None:
+        """Stop the walk for a reason found outside the controller (a time limit, an operator's stop)."""
+        self._stop(why, message)
 
     def step(self) -> None:
         try:
@@ -395,6 +411,14 @@ class RockWalkController:
             self.psi += est.psi_dot * (t_state - self._psi_t)
         self._psi_t = t_state
         self.est = est
+        side = 1.0 if est.phi > 0 else -1.0
+        if side == self._side:
+            self._side_max = max(self._side_max, abs(est.phi))
+        else:  # a side completed: its extreme is the amplitude of that half-swing
+            if self._side and self.phase is Phase.WALK and self.result.t_release is not None:
+                self.last_extreme = self._side_max
+                self.result.amplitudes.append(self._side_max)
+            self._side, self._side_max = side, abs(est.phi)
         if est.reset and self.phase is Phase.WALK:
             self._stop(StopReason.FALL, "the estimator re-initialised while walking (the motion left its model)")
             return
@@ -482,7 +506,7 @@ class RockWalkController:
         else:
             self.steps += 1
             self.result.steps = self.steps
-            self.result.amplitudes.append(amp)
+            self.result.arrivals.append(amp)
             self.result.step_zero_times.append(ev.t_zero_host)
             self.result.apex_waypoints.append(apex_w.tolist())
             self.result.contacts.append(contact_w.tolist())
@@ -525,7 +549,8 @@ class RockWalkController:
             pivot = np.linalg.solve(m, b - np.array([c * a0[0] - s * a0[1], s * a0[0] + c * a0[1]]))
             path = "chord"
         else:
-            delta = self.regulator.relocation(amp)
+            delta = self.regulator.relocation(amp, self.last_extreme)
+            self.last_extreme = None  # each measured extreme enters the integral once
             angle = sense * delta + turn
             pivot = contact_w[:2]
             path = gait.move.path
@@ -727,6 +752,7 @@ class RockWalkController:
         z = self.estimator.last_z
         row["meas_theta"], row["meas_phi"] = (float(z[0]), float(z[1])) if z is not None else (math.nan, math.nan)
         row["amplitude"] = self.result.amplitudes[-1] if self.result.amplitudes else math.nan
+        row["arrival"] = self.result.arrivals[-1] if self.result.arrivals else math.nan
         self.log.signal(row)
 
 

@@ -8,25 +8,26 @@ that walks the object forward, with a minimum-jerk profile over `move.duration`,
 after the predicted zero.
 
 Amplitude. During a relocation the object counter-rolls: its rim angle moves further out, by about 0.6 Delta
-for a fast move (docs/sources.md s10), before it swings back. So a step -- from one zero to the next -- has two
-turning points on its near side and one on its far side: the *arrival* a (|phi| at the zero the relocation is
-aimed at) and the peak the counter-roll reaches. The step's *amplitude* is the largest |phi| it reaches, the
-oscillation's amplitude in the usual sense and the paper's arc BX at release (the angle the next passive swing
-starts from). For a move that starts well after the zero (the object already swinging back) there is no second
-peak and the amplitude is the arrival itself.
+for a fast move (docs/sources.md s10), before it swings back. So on each side the object reaches the *arrival*
+a (|phi| at the zero the relocation is aimed at) and, if the move pushes it further out, the counter-roll's
+peak beyond it. The *amplitude* is the extreme of each side -- the largest |phi| between two sign changes of
+phi --, the oscillation's amplitude in the usual sense and the paper's arc BX at release (the angle the next
+passive swing starts from). For a slow move, or one that starts after the zero (the object already swinging
+back), the extreme is the arrival itself.
 
 Why the amplitude must be regulated. A relocation that walks forward pumps the rocking (the counter-roll lifts
 the object further from phi = 0 while it is near rest), the damping takes energy out, and for a fixed Delta the
-amplitude settles where the two balance. The one-step map of the 3D model with a moving apex
-(twin.model.prediction), from the arrival a_k at zero k and the relocation Delta_k made there to the amplitude
-of the coming step, is close to linear over the useful range:
+amplitude settles where the two balance. The regulator works on the arrivals, which the IMU reads with the
+object at rest and the arm still: the arrival map of the 3D model with a moving apex (twin.model.prediction),
+from the arrival a_k at zero k and the relocation Delta_k made there to the arrival at the next zero, is close
+to linear over the useful range,
 
-    A_{k+1} - A* = d (a_k - a*) + g (Delta_k - Delta*)     ((a*, Delta*): the steady gait of amplitude A*)
+    a_{k+1} - a* = d (a_k - a*) + g (Delta_k - Delta*)     ((a*, Delta*): the steady gait whose extremes are A*)
 
-The regulator inverts it (deadbeat feedforward from the arrival, which the IMU reads at rest and the arm
-still) and adds an integral term on the measured amplitudes for what the model gets wrong:
+It is inverted (deadbeat feedforward, a fraction k_db of it), and an integral term on the measured extremes
+E_j (the amplitude itself) takes out what the model gets wrong:
 
-    Delta_k = clip(Delta* - k_db d (a_k - a*) / g + k_i sum_j (A* - A_j), delta_min, delta_max).
+    Delta_k = clip(Delta* - k_db d (a_k - a*) / g + k_i sum_j (A* - E_j), delta_min, delta_max).
 
 Steering. Over a pair of steps the sideways motion cancels and the apex foot A' advances along the mean lean
 direction; a turn is added to the relocation that ends each pair (as the planner's `turn_per_pair`), either
@@ -245,13 +246,13 @@ def rotate_about(p, centre, angle: float) -> np.ndarray:
 # ---- amplitude regulation ---------------------------------------------------------------------------------------
 @dataclass(frozen=True)
 class StepMap:
-    """The one-step map linearised at an operating point (radians): a step's amplitude (its largest |phi|, the
-    counter-roll's peak after the relocation included) from the arrival a at the zero before it (|phi| there)
-    and the relocation Delta made at that zero,
+    """The arrival map linearised at the steady gait (radians): the arrival a' at the next zero from the arrival
+    a at this one and the relocation Delta made here,
 
-        A' = amplitude + decay (a - arrival) + gain (Delta - delta),
+        a' = arrival + decay (a - arrival) + gain (Delta - delta),
 
-    where (arrival, delta) is the steady gait whose steps have `amplitude` (twin.model.prediction.fit_step_map)."""
+    where (arrival, delta) is the steady gait whose extremes are `amplitude` (twin.model.prediction.fit_step_map;
+    for a slow move the extreme is the arrival itself, for a fast one at the zero the counter-roll's peak)."""
 
     decay: float
     gain: float
@@ -259,18 +260,18 @@ class StepMap:
     arrival: float
     delta: float
 
-    def next_amplitude(self, arrival: float, delta: float) -> float:
-        return self.amplitude + self.decay * (arrival - self.arrival) + self.gain * (delta - self.delta)
+    def next_arrival(self, arrival: float, delta: float) -> float:
+        return self.arrival + self.decay * (arrival - self.arrival) + self.gain * (delta - self.delta)
 
-    def delta_for(self, arrival: float, amplitude: float) -> float:
-        """The relocation that makes the next step's amplitude `amplitude` from `arrival`."""
-        return self.delta + (amplitude - self.amplitude - self.decay * (arrival - self.arrival)) / self.gain
+    def delta_for(self, arrival: float, next_arrival: float) -> float:
+        """The relocation that makes the next arrival `next_arrival` from `arrival`."""
+        return self.delta + (next_arrival - self.arrival - self.decay * (arrival - self.arrival)) / self.gain
 
 
 class AmplitudeRegulator:
-    """Chooses each relocation angle at a zero (see the module docstring): the step map inverted at its
-    operating point from the arrival at that zero (feedforward; its feedback part scaled by `deadbeat`), plus
-    an integral of the measured amplitudes' error."""
+    """Chooses each relocation angle at a zero (see the module docstring): the arrival map inverted at the
+    steady gait (deadbeat feedforward from the arrival measured at this zero, scaled by `deadbeat`) plus an
+    integral of the error of the measured extremes (the amplitude itself, which the map's model may get wrong)."""
 
     def __init__(self, target: float, step_map: StepMap, config: RegulatorConfig | None = None):
         self.target = float(target)
@@ -280,15 +281,15 @@ class AmplitudeRegulator:
         self.last_error = 0.0
 
     def relocation(self, arrival: float, amplitude: float | None = None) -> float:
-        """Relocation angle magnitude (rad) at a zero with |phi| = arrival; `amplitude`: the measured
-        amplitude of the step that ended there (its largest |phi|), for the integral (None: no update)."""
+        """Relocation angle magnitude (rad) at a zero with |phi| = arrival; `amplitude`: the measured extreme of
+        the last completed side, for the integral (None: no update)."""
         cfg = self.config
         if amplitude is not None:
             e = self.target - float(amplitude)
             self.last_error = e
             self.integral = max(-cfg.integral_limit, min(cfg.integral_limit, self.integral + cfg.integral * e))
         m = self.map
-        delta = m.delta + cfg.deadbeat * (m.delta_for(arrival, self.target) - m.delta)
+        delta = m.delta + cfg.deadbeat * (m.delta_for(arrival, m.arrival) - m.delta)
         delta += self.integral
         return max(cfg.delta_min, min(cfg.delta_max, delta))
 

@@ -74,7 +74,8 @@ class _Swing:
 class PredictedStep:
     index: int
     t_zero: float  # s, the zero ending the step
-    amplitude: float  # rad, the step's largest |phi| (from the zero before it, the counter-roll included)
+    amplitude: float  # rad, the extreme |phi| of the side the step left (its start: the release, or the arrival
+    #                   before it or the counter-roll's peak beyond that)
     arrival: float  # rad, |phi| at the zero ending it
     delta: float  # rad, magnitude of the relocation that ends the step (0 for the last)
     turn: float  # rad, turn added to it
@@ -140,8 +141,8 @@ def model_for(gait: GaitConfig, preset: ObjectPreset | str | None = None, dampin
 # ---- one step of the map ------------------------------------------------------------------------------------
 def _one_step(model: RockingModel, gait: GaitConfig, arrival: float, delta: float, *, rtol: float = FIT_RTOL,
               atol: float = FIT_ATOL) -> tuple[float, float]:
-    """From a zero at phi = -arrival (at rest), relocated by delta: (the amplitude of the coming step -- the
-    largest |phi| until the zero on the far side, the counter-roll's peak included --, |phi| at that zero)."""
+    """From a zero at phi = -arrival (at rest), relocated by delta: (the extreme |phi| on this side -- the
+    arrival or the counter-roll's peak beyond it --, |phi| at the zero on the far side)."""
     tol = {"rtol": rtol, "atol": atol}
     kin, h = model.kin, gait.hee
     apex = np.array([0.0, 0.0, h])
@@ -159,21 +160,24 @@ def _one_step(model: RockingModel, gait: GaitConfig, arrival: float, delta: floa
     seg = _Swing(model, mv, t_start, y_start, t_end, **tol)
     after = mv(t_end + 1.0)[0]
     rest = _Swing(model, FixedApex(tuple(after)), t_end, seg.y(t_end), t_end + 10.0, stop_side=-np.sign(phi), **tol)
-    peak = max(arrival, _peak(seg, t_start, t_end), _peak(rest, t_end, rest.t_end))
-    return peak, abs(float(rest.y(rest.t_end)[1]))
+    extreme = max(arrival, _side_peak(seg, t_start, t_end, phi), _side_peak(rest, t_end, rest.t_end, phi))
+    return extreme, abs(float(rest.y(rest.t_end)[1]))
 
 
-def _peak(seg: "_Swing", t0: float, t1: float, n: int = 80) -> float:
+def _side_peak(seg: "_Swing", t0: float, t1: float, side: float, n: int = 80) -> float:
+    """Largest |phi| on the side of `side` (same sign) over [t0, t1]."""
     if t1 <= t0:
         return 0.0
-    return float(np.max(np.abs(seg.sol.sol(np.linspace(t0, t1, n))[1])))
+    ph = seg.sol.sol(np.linspace(t0, t1, n))[1]
+    same = ph[np.sign(ph) == np.sign(side)]
+    return float(np.max(np.abs(same))) if same.size else 0.0
 
 
 def fit_step_map(model: RockingModel, gait: GaitConfig, *, d_amp: float = math.radians(0.5),
                  d_delta: float = math.radians(0.5)) -> StepMap:
-    """The step map linearised at the operating point: the relocation Delta* and the arrival a* of the steady
-    gait whose steps have the amplitude A* = gait.rock (secant on Delta, fixed-point iteration on a), then
-    d = dA'/da and g = dA'/dDelta there (central differences). Memoised: a pure function of the model's preset,
+    """The arrival map a' = F(a, Delta) linearised at the steady gait whose extremes are A* = gait.rock: the
+    arrival a* and relocation Delta* with F(a*, Delta*) = a* and the side's extreme there A* (nested secants),
+    then d = dF/da and g = dF/dDelta (central differences). Memoised: a pure function of the model's preset,
     AB and damping and of the gait's geometry, amplitude and move."""
     if model.hee is not None and abs(model.hee - gait.hee) > 1e-12:
         raise ValueError(f"the model's hee ({model.hee} m) is not the gait's ({gait.hee} m)")
@@ -189,33 +193,35 @@ def _fit_cached(preset: ObjectPreset, ab: float, damping: float, g: float, hee: 
     return _fit_step_map(model, gait, d_amp, d_delta)
 
 
-def _delta_for_peak(model, gait, arrival: float, target: float, guess: float) -> float:
-    d0, d1 = guess, guess + math.radians(2.0)
-    f0 = _one_step(model, gait, arrival, d0)[0] - target
-    f1 = _one_step(model, gait, arrival, d1)[0] - target
-    for _ in range(20):
-        if abs(f1) < 1e-7 or f1 == f0:
+def _secant(f, x0: float, x1: float, lo: float, hi: float, tol: float = 1e-7, iters: int = 25) -> float:
+    f0, f1 = f(x0), f(x1)
+    for _ in range(iters):
+        if abs(f1) < tol or f1 == f0:
             break
-        d0, d1, f0 = d1, min(max(0.0, d1 - f1 * (d1 - d0) / (f1 - f0)), math.radians(40.0)), f1
-        f1 = _one_step(model, gait, arrival, d1)[0] - target
-    return d1
+        x0, x1, f0 = x1, min(max(lo, x1 - f1 * (x1 - x0) / (f1 - f0)), hi), f1
+        f1 = f(x1)
+    return x1
 
 
 def _fit_step_map(model: RockingModel, gait: GaitConfig, d_amp: float, d_delta: float) -> StepMap:
     target = gait.rock
-    arrival = target * model.linearised_damped()["decay_per_rock"] if model.damping > 0 else target
-    delta = math.radians(8.0)
-    for _ in range(12):
-        delta = _delta_for_peak(model, gait, arrival, target, delta)
-        nxt = _one_step(model, gait, arrival, delta)[1]
-        if abs(nxt - arrival) < 1e-6:
-            arrival = nxt
-            break
-        arrival = nxt
-    gain = (_one_step(model, gait, arrival, delta + d_delta)[0]
-            - _one_step(model, gait, arrival, delta - d_delta)[0]) / (2 * d_delta)
-    decay = (_one_step(model, gait, arrival + d_amp, delta)[0]
-             - _one_step(model, gait, arrival - d_amp, delta)[0]) / (2 * d_amp)
+    cache: dict = {}
+
+    def steady_delta(a: float) -> float:  # the relocation that makes the arrival repeat
+        if a not in cache:
+            cache[a] = _secant(lambda d: _one_step(model, gait, a, d)[1] - a, math.radians(8.0),
+                               math.radians(11.0), 0.0, math.radians(40.0))
+        return cache[a]
+
+    def extreme_error(a: float) -> float:
+        return _one_step(model, gait, a, steady_delta(a))[0] - target
+
+    arrival = _secant(extreme_error, target, 0.9 * target, 0.2 * target, 1.5 * target, tol=1e-6)
+    delta = steady_delta(arrival)
+    gain = (_one_step(model, gait, arrival, delta + d_delta)[1]
+            - _one_step(model, gait, arrival, delta - d_delta)[1]) / (2 * d_delta)
+    decay = (_one_step(model, gait, arrival + d_amp, delta)[1]
+             - _one_step(model, gait, arrival - d_amp, delta)[1]) / (2 * d_amp)
     if not gain > 0:
         raise ValueError(f"the gait's relocation does not pump the rocking at {math.degrees(target):.1f} deg "
                          f"(step-map gain {gain:.3g}): no regulation possible with this move")
@@ -251,7 +257,7 @@ def predict(gait: GaitConfig, *, preset: ObjectPreset | str | None = None, dampi
         traces_apex.append(np.array([apex_fn(tt)[0] for tt in ts]))
 
     steps: list[PredictedStep] = []
-    running = abs(phi0)  # largest |phi| since the last zero (the release, for the first step)
+    side_peak = abs(phi0)  # the extreme on the side the last zero was on (the release, for the first step)
     stopped = "steps"
     foot_history: list[np.ndarray] = []
     leans: list[float] = []
@@ -265,12 +271,13 @@ def predict(gait: GaitConfig, *, preset: ObjectPreset | str | None = None, dampi
         tz = swing.t_end
         yz = swing.y(tz)
         arrival = abs(float(yz[1]))
-        amp = max(running, _peak(swing, t, tz), arrival)
+        # the extreme of the side just left (the arrival there or the counter-roll beyond it): step k's amplitude
+        amp = max(side_peak, _side_peak(swing, t, tz, -side))
         conf = kin.configuration(apex, float(yz[0]), float(yz[1]))
         last = k == n_steps - 1
         foot_history.append(apex[:2].copy())
         turn = 0.0
-        delta = 0.0 if last else reg.relocation(arrival, amp)
+        delta = 0.0 if last else reg.relocation(arrival, amp if k > 0 else None)
         leans.append(lean_direction(conf.contact, apex))
         if not last and k % 2 == 1:
             turn = steer.turn(apex, mean_direction(leans[-1], leans[-2]))
@@ -284,20 +291,19 @@ def predict(gait: GaitConfig, *, preset: ObjectPreset | str | None = None, dampi
         record(swing, t, tz, held)
         if last:
             break
-        running = arrival
+        side_peak = arrival
         t_start = tz + gait.move.timing
         y_start = yz
         if t_start > tz:
             wait = _Swing(model, held, tz, yz, t_start)
             record(wait, tz, t_start, held)
-            running = max(running, _peak(wait, tz, t_start))
             y_start = wait.y(t_start)
         sense = forward_sense(kin, float(yz[1]), h)
         mv = relocation_move(apex, conf.contact[:2], sense * delta + turn, t_start, gait.move)
         t_end = t_start + gait.move.duration
         seg = _Swing(model, mv, t_start, y_start, t_end)
         record(seg, t_start, t_end, mv)
-        running = max(running, _peak(seg, t_start, t_end))
+        side_peak = max(side_peak, _side_peak(seg, t_start, t_end, yz[1]))
         apex = np.array(mv(t_end + 1.0)[0], dtype=float)
         t, y = t_end, seg.y(t_end)
         if not (abs(y[1]) < kin.max_rocking_angle(h) and math.isfinite(y[1])):

@@ -439,6 +439,11 @@ class Scene:
         r = quat_to_matrix(q) @ self._r_bi.T
         return np.array(pos) - r @ self._com_b, r
 
+    def body_pose(self) -> tuple[np.ndarray, np.ndarray]:
+        """(position of the body-frame origin -- the disk centre --, rotation world-from-body) now: the object's
+        pose in twin.model.geometry's frame, without the contact and velocity queries of object_state()."""
+        return self._body_pose()
+
     def euler(self) -> tuple[float, float, float]:
         """(psi, theta, phi) of the object now (cheaper than object_state: no contact query)."""
         return euler_from_rotation(self._body_pose()[1])
