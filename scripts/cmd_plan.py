@@ -49,6 +49,13 @@ def add_arguments(p) -> None:
     p.add_argument("--plot", default=None, metavar="FILE.png", type=v.out_file(".png"),
                    help="write Fig. 3 / Fig. 10 style plots (overwritten; the folder must exist)")
     p.add_argument("--no-coarse", action="store_true", help="skip the re-run of the authors' coarse pipeline")
+    p.add_argument("--predict", action="store_true",
+                   help="also predict the gait the controller actually walks (the 3D model with the apex moved as "
+                        "the default gait commands, counter-roll and regulation included; a few seconds)")
+    p.add_argument("--gait", default="default", metavar="NAME|FILE.toml",
+                   help="with --predict: the controller's gait (its move, regulator, steering)")
+    p.add_argument("--damping", type=v.number(0.0, 1.0, unit="N m s/rad", why="a damper only removes energy"),
+                   default=None, help="with --predict: the model's damper (default: the twin's calibrated 0.070)")
 
 
 def build(args):
@@ -127,6 +134,8 @@ def build(args):
     }
     if goal_info:
         out.update(goal_info)
+    if getattr(args, "predict", False):
+        out["predicted"] = predicted_gait(args, preset, rock, n)
     if not args.no_coarse and args.turn_deg == 0.0:
         c = coarse_displacement(kin, args.hee, rock, n)
         if c.completed:
@@ -138,6 +147,25 @@ def build(args):
                                            f"{c.euler_steps} Euler steps (release radius too close to the outer "
                                            "circle): no figure")
     return plan, kin, out
+
+
+def predicted_gait(args, preset, rock: float, steps: int) -> dict:
+    """The controller's gait in the 3D model (twin.model.prediction), at the plan's geometry and step count."""
+    from twin.model.gait import load_gait
+    from twin.model.prediction import predict
+    from twin.sim.dissipation import DEFAULT_DAMPING
+
+    gait = load_gait(args.gait).with_(ab=args.ab, hee=args.hee, rock=rock, steps=steps,
+                                      heading=math.radians(args.heading_deg),
+                                      turn_per_pair=math.radians(args.turn_deg))
+    damping = DEFAULT_DAMPING if args.damping is None else args.damping
+    p = predict(gait, preset=preset, damping=damping, start_xy=tuple(args.start))
+    s = p.summary()
+    s["damping_Nms_per_rad"] = damping
+    s["gait"] = gait.name
+    s["amplitudes_deg"] = [round(math.degrees(a), 3) for a in p.amplitudes()]
+    s["step_length_mm"] = [round(1e3 * float(x), 2) for x in p.step_lengths()]
+    return s
 
 
 def report(args, out) -> list[str]:
@@ -164,6 +192,14 @@ def report(args, out) -> list[str]:
     lines.append(f"  step duration (3D)     {out['step_duration_s']:.4f} s -> {out['predicted_speed_cm_s']:.3f} cm/s")
     if "steps_fit" in out:
         lines.append(f"  steps inside workspace {out['steps_fit']} of {out['steps']}; miss {out['miss_m']:.3f} m")
+    if "predicted" in out:
+        pr = out["predicted"]
+        lines.append(f"  predicted, the controller's gait '{pr['gait']}' (3D model, real apex moves, damper "
+                     f"{pr['damping_Nms_per_rad']:.3f} N m s/rad):")
+        lines.append(f"    {pr['predicted_displacement_m']:.4f} m in {pr['predicted_duration_s']:.1f} s "
+                     f"({pr['predicted_speed_cm_s']:.3f} cm/s), amplitude {pr['predicted_amplitude_deg_mean']:.2f} +- "
+                     f"{pr['predicted_amplitude_deg_sd']:.2f} deg, beside the ideal (teleported) "
+                     f"{out['displacement_m']:.4f} m")
     if args.plot:
         lines.append(f"  plots: {args.plot}")
     return lines

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from bridge.dry_run import DryRunConfig, Faults, run_dry
-from twin.model.gait import GaitConfig
+from twin.model.gait import GaitConfig, MoveConfig
 from twin.runs.folder import RunFolder
 
 GAIT = GaitConfig(steps=20)
@@ -35,18 +35,20 @@ def _joint_speed(run: RunFolder) -> tuple[np.ndarray, np.ndarray]:
 
 
 def test_imu_stops_mid_gait_arm_stopped_within_100_ms(tmp_path):
-    """The IMU link dies during the second relocation (the arm moving fastest): the controller sees the silence
-    after imu_timeout and stops the arm; every joint is at rest (slower than 0.01 rad/s, under 2 % of the walk's
-    peak joint speed) within 100 ms of the last sample."""
-    probe, _ = _run(tmp_path, Faults(), "probe", gait=GaitConfig(steps=3))
+    """The IMU link dies in the middle of a relocation made as fast as the speed caps allow (the worst case: a
+    0.3 s move is stretched until its fastest joint is at 85 % of its cap): the controller sees the silence after
+    imu_timeout and stops the arm; every joint is at rest (slower than 0.01 rad/s, under 2 % of the peak joint
+    speed) within 100 ms of the last sample."""
+    fast = GaitConfig(steps=20, move=MoveConfig(duration=0.3))
+    probe, _ = _run(tmp_path, Faults(), "probe", gait=fast.with_(steps=3))
     rel = probe.controller.relocations[1]
     t_fail = rel["t_start"] + 0.45 * rel["duration"]  # mid-move
-    res, run = _run(tmp_path, Faults(imu_stop=t_fail), "imu")
+    res, run = _run(tmp_path, Faults(imu_stop=t_fail), "imu", gait=fast)
     assert res.controller.stopped_because == "imu_silent"
     _complete(run)
     t, v = _joint_speed(run)
     peak = float(np.max(v[t < t_fail]))
-    assert peak > 0.5  # the arm was really moving fast when the link died
+    assert peak > 0.3  # moving as fast as the caps allow this move (tool0 at its TCP cap) when the link died
     last_sample = max(e for e in [t_fail])  # samples stop at t_fail (t_host >= t_fail are never delivered)
     at_rest = t[(t > last_sample) & (v < 0.01)]
     assert at_rest.size, "the arm never came to rest"

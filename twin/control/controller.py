@@ -271,6 +271,12 @@ class RockWalkController:
         self._side = 0.0  # sign of the estimated phi, and its extreme on that side so far
         self._side_max = 0.0
         self.last_extreme: float | None = None  # the extreme of the last completed side
+        #: the estimate's offset in phi (rad), from consecutive zeros: the object is symmetric about phi = 0 (its
+        #: centre of mass lies in the plane of the rod and the disk's axis), so in a steady gait the two sides'
+        #: arrivals are equal and their signed mean is the offset of the estimate (a mount error, a drifting
+        #: fusion or bias state); it is taken out of every arrival and extreme the regulator sees
+        self.phi_offset = 0.0
+        self._last_signed_arrival: float | None = None
 
     # ---- frames and the cage -------------------------------------------------------------------------------
     def hole_world(self, tool_base: np.ndarray) -> np.ndarray:
@@ -482,7 +488,11 @@ class RockWalkController:
             return
         self.last_zero_side = side
         self.t_last_zero = ev.t_zero_host
-        amp = abs(phi)
+        if self._last_signed_arrival is not None and self.phase is Phase.WALK and self.steps >= 2:
+            # the signed mean of two consecutive arrivals, low-passed over about three pairs
+            self.phi_offset += 0.3 * (0.5 * (phi + self._last_signed_arrival) - self.phi_offset)
+        self._last_signed_arrival = phi
+        amp = abs(phi - self.phi_offset)
         gait, sup = self.config.gait, self.config.supervisor
         psi_zero = self.psi + (est.psi_dot * (ev.t_zero_host - now) if est is not None else 0.0)
         # where the rod touches the ring now: the holding force turns as the object rocks, and the rod rolls
@@ -549,7 +559,8 @@ class RockWalkController:
             pivot = np.linalg.solve(m, b - np.array([c * a0[0] - s * a0[1], s * a0[0] + c * a0[1]]))
             path = "chord"
         else:
-            delta = self.regulator.relocation(amp, self.last_extreme)
+            extreme = None if self.last_extreme is None else self.last_extreme - self.phi_offset * (-side)
+            delta = self.regulator.relocation(amp, extreme)
             self.last_extreme = None  # each measured extreme enters the integral once
             angle = sense * delta + turn
             pivot = contact_w[:2]
@@ -580,46 +591,73 @@ class RockWalkController:
         return out
 
     def _plan(self, move: Relocation, n: int = 32) -> bool:
-        """IK along the whole move (and the reach), its joint-path spline, and its duration: stretched (never
-        shortened) so that no joint exceeds `speed_margin` of the speed caps, nor tool0 the TCP cap, at the
-        profile's peak (1.875 x the mean path speed). False (and a WORKSPACE stop) when it cannot be made."""
+        """IK along the whole move (and the reach), its joint-path spline, and its duration: the shortest one
+        from the asked duration up (never shorter) at which no joint exceeds `speed_margin` of the speed caps,
+        nor tool0 the TCP cap (peak speeds of the sampled path; with the push offset the ring's lead grows with
+        the acceleration, so the speeds are not simply proportional to 1/duration: bisection on the duration).
+        False (and a WORKSPACE stop) when it cannot be made."""
         from scipy.interpolate import CubicSpline
 
+        asked = move.duration
+        result = self._sample(move, n)
+        if result is None:
+            return False
+        qs, ratio = result
+        if ratio > 1.0:
+            lo, hi = asked, asked * ratio * 1.05
+            move.duration = hi
+            result = self._sample(move, n)
+            while result is not None and result[1] > 1.0 and hi < 20.0:
+                lo, hi = hi, hi * max(result[1], 1.05)
+                move.duration = hi
+                result = self._sample(move, n)
+            if result is None:
+                return False
+            best = result
+            for _ in range(6):  # bisection: the shortest duration that keeps within the caps, to 1-2 %
+                if hi - lo < 0.02 * hi:
+                    break
+                move.duration = 0.5 * (lo + hi)
+                r = self._sample(move, n)
+                if r is None:
+                    return False
+                if r[1] <= 1.0:
+                    hi, best = move.duration, r
+                else:
+                    lo = move.duration
+            move.duration = hi
+            qs = best[0]
+            self.log.event("move_stretched", self.clock.now(), duration=move.duration, asked=asked)
+        move.q_path = CubicSpline(np.linspace(0.0, 1.0, n + 1), qs, axis=0)
+        return True
+
+    def _sample(self, move: Relocation, n: int):
+        """(joint samples along the move, peak speed / cap ratio) at its current duration; None if unreachable."""
         q = self.q_hold
         shoulder = np.array([0.0, 0.0, self.params.d1])
         reach = self.config.workcell.reach
-        for attempt in range(3):
-            qs, ps = [], []
-            for u in np.linspace(0.0, 1.0, n + 1):
-                tool = self._tool(move, float(u))
-                if np.linalg.norm(tool[:3, 3] - shoulder) > reach:
-                    self._stop(StopReason.WORKSPACE, f"the next relocation leaves the reach ({reach} m) of the arm "
-                                                     f"at {np.round(move.hole_at(float(u)), 3).tolist()} m")
-                    return False
-                try:
-                    q = ur10_fast.ik_nearest(tool, q, self.params)
-                except ValueError as exc:
-                    self._stop(StopReason.WORKSPACE, f"the next relocation is unreachable: {exc}")
-                    return False
-                qs.append(q)
-                ps.append(tool[:3, 3].copy())
-            qs, ps = np.array(qs), np.array(ps)
-            if np.max(np.abs(np.diff(qs, axis=0))) > math.pi / 4:
-                self._stop(StopReason.WORKSPACE, "the next relocation needs an IK branch flip")
-                return False
-            # peak speeds of the samples (the time fraction already carries the minimum-jerk profile)
-            dq = np.max(np.abs(np.diff(qs, axis=0)), axis=0) * n / move.duration
-            dp = float(np.max(np.linalg.norm(np.diff(ps, axis=0), axis=1))) * n / move.duration
-            caps = np.asarray(self.joint_speed_caps, dtype=float) * self.speed_margin
-            ratio = max(float(np.max(dq / caps)), dp / (self.tcp_speed_cap * self.speed_margin))
-            if ratio <= 1.0:
-                break
-            asked = move.duration
-            move.duration *= ratio * 1.02  # the push offset's acceleration term changes with it: re-plan
-            self.log.event("move_stretched", self.clock.now(), duration=move.duration, asked=asked)
-            q = self.q_hold
-        move.q_path = CubicSpline(np.linspace(0.0, 1.0, n + 1), qs, axis=0)
-        return True
+        qs, ps = [], []
+        for u in np.linspace(0.0, 1.0, n + 1):
+            tool = self._tool(move, float(u))
+            if np.linalg.norm(tool[:3, 3] - shoulder) > reach:
+                self._stop(StopReason.WORKSPACE, f"the next relocation leaves the reach ({reach} m) of the arm at "
+                                                 f"{np.round(move.hole_at(float(u)), 3).tolist()} m")
+                return None
+            try:
+                q = ur10_fast.ik_nearest(tool, q, self.params)
+            except ValueError as exc:
+                self._stop(StopReason.WORKSPACE, f"the next relocation is unreachable: {exc}")
+                return None
+            qs.append(q)
+            ps.append(tool[:3, 3].copy())
+        qs, ps = np.array(qs), np.array(ps)
+        if np.max(np.abs(np.diff(qs, axis=0))) > math.pi / 4:
+            self._stop(StopReason.WORKSPACE, "the next relocation needs an IK branch flip")
+            return None
+        dq = np.max(np.abs(np.diff(qs, axis=0)), axis=0) * n / move.duration
+        dp = float(np.max(np.linalg.norm(np.diff(ps, axis=0), axis=1))) * n / move.duration
+        caps = np.asarray(self.joint_speed_caps, dtype=float) * self.speed_margin
+        return qs, max(float(np.max(dq / caps)), dp / (self.tcp_speed_cap * self.speed_margin))
 
     # ---- commands ------------------------------------------------------------------------------------------
     def _command(self, now: float) -> np.ndarray | None:
