@@ -25,6 +25,11 @@ setup(
         "matplotlib>=3.7,<4",
         # progress bars on stderr for the long waits (calibrate-mount, fig5 --twin)
         "tqdm>=4.66,<5",
+        # run folders write their config.toml (the standard library only reads TOML)
+        "tomli-w>=1.0,<2",
+        # videos of dry runs: imageio writes the frames, imageio-ffmpeg ships the ffmpeg binary for MP4
+        "imageio>=2.30,<3",
+        "imageio-ffmpeg>=0.5,<1",
     ],
     extras_require={
         "test": [
