@@ -132,15 +132,19 @@ class PyBulletRobot(StreamingRobot):
     def state(self) -> RobotState:
         """The current state, without stepping and without raising."""
         q = self.arm.joint_positions()
-        tcp = np.asarray(self.kinematics.fk(np.asarray(q)), dtype=float)
-        from twin.model.ur10 import matrix_to_pose
+        kin = self.kinematics
+        if hasattr(kin, "tcp_pose"):  # the default (twin.model.ur10_fast): plain floats
+            pose = kin.tcp_pose(q)
+        else:
+            from twin.model.ur10 import matrix_to_pose
 
+            pose = matrix_to_pose(np.asarray(kin.fk(np.asarray(q)), dtype=float))
         return RobotState(
             timestamp=float(self.arm.time),
             q=tuple(q),
             qd=tuple(self.arm.joint_velocities()),
             target_q=tuple(float(v) for v in self.servo.q),
-            tcp_pose=tuple(matrix_to_pose(tcp)),
+            tcp_pose=tuple(pose),
             robot_mode=RobotMode.RUNNING,
             safety_mode=SafetyMode.PROTECTIVE_STOP if self._protective_stop else SafetyMode.NORMAL,
             runtime_state=RuntimeState.PLAYING,

@@ -36,7 +36,7 @@ from typing import Callable, Sequence
 import numpy as np
 
 from twin.config import load_toml
-from twin.model import ur10
+from twin.model import ur10, ur10_fast
 from twin.model.ur10 import UR10
 from twin.robot.interfaces import (
     NotRunning,
@@ -195,7 +195,8 @@ def _name(enum_cls, v) -> str:
 class SafetyFilter:
     """Checks (and under jump_policy "scale" shortens) each joint command; keeps the last accepted one.
 
-    fk(q) -> 4x4 TCP transform in the base frame (default: twin.model.ur10.fk). `period` is the command period.
+    fk(q) -> 4x4 TCP transform in the base frame (default: twin.model.ur10_fast.fk, = twin.model.ur10.fk to
+    1e-12 in plain floats). `period` is the command period.
     """
 
     def __init__(self, config: SafetyConfig | None = None, period: float = 0.008, fk: Callable | None = None):
@@ -214,7 +215,7 @@ class SafetyFilter:
     @property
     def fk(self) -> Callable:
         if self._fk is None:
-            self._fk = ur10.fk
+            self._fk = ur10_fast.fk
         return self._fk
 
     @property

@@ -41,3 +41,13 @@ def test_unreachable_pose_raises():
     T[:3, 3] = (3.0, 0.0, 0.5)
     with pytest.raises(ValueError, match="unreachable"):
         ur10_fast.ik_nearest(T, np.zeros(6))
+
+
+def test_tcp_pose_and_matrix_to_pose_equal_the_reference():
+    rng = np.random.default_rng(3)
+    qs = list(rng.uniform(-math.pi, math.pi, (300, 6)))
+    qs += [np.array([0.0, -math.pi / 2, 0.0, -math.pi / 2, 0.0, 0.0]), np.zeros(6)]  # near-identity and pi cases
+    for q in qs:
+        ref = ur10.tcp_pose(q)
+        np.testing.assert_allclose(ur10_fast.tcp_pose(q), ref, atol=1e-12)
+        np.testing.assert_allclose(ur10_fast.matrix_to_pose(ur10.fk(q)), ref, atol=1e-12)

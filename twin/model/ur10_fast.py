@@ -4,7 +4,9 @@ twin.model.ur10 is the reference (vectorised numpy, checked against PyBullet to 
 array overhead dominates (~0.2 ms a forward kinematics, ~1.5 ms an IK on this machine). These are the same
 closed forms written with scalars: the same 8 branches in the same order, the same singularity and edge rules,
 the same nearest-branch choice (tests/model/test_ur10_fast.py checks both agree to 1e-12), about ten times
-cheaper. Parameters come from twin.model.ur10 (UR10, UR10E): one source.
+cheaper. Parameters come from twin.model.ur10 (UR10, UR10E): one source. The module has the kinematics
+interface twin.robot.streaming.StreamingRobot expects (fk, ik_nearest, pose_to_matrix) and is the backends'
+default.
 """
 from __future__ import annotations
 
@@ -12,7 +14,7 @@ import math
 
 import numpy as np
 
-from twin.model.ur10 import UR10, UrParams
+from twin.model.ur10 import UR10, UrParams, pose_to_matrix  # noqa: F401 (re-exported: the kinematics interface)
 
 TWO_PI = 2.0 * math.pi
 _EDGE = 1e-10
@@ -53,6 +55,50 @@ def fk(q, params: UrParams = UR10) -> np.ndarray:
     (a, b, c), p = fk_rows(q, params)
     return np.array([[a[0], a[1], a[2], p[0]], [b[0], b[1], b[2], p[1]], [c[0], c[1], c[2], p[2]],
                      [0.0, 0.0, 0.0, 1.0]])
+
+
+def _rotvec(r0, r1, r2) -> tuple[float, float, float]:
+    """Rotation vector of the rotation with rows r0, r1, r2 (as twin.model.ur10.matrix_to_rotvec: Shepperd's
+    quaternion, w >= 0, angle in [0, pi])."""
+    m00, m01, m02 = r0
+    m10, m11, m12 = r1
+    m20, m21, m22 = r2
+    tr = m00 + m11 + m22
+    k = max(range(4), key=(tr, m00, m11, m22).__getitem__)
+    if k == 0:
+        s = 2.0 * math.sqrt(max(1.0 + tr, 0.0))
+        w, x, y, z = 0.25 * s, (m21 - m12) / s, (m02 - m20) / s, (m10 - m01) / s
+    elif k == 1:
+        s = 2.0 * math.sqrt(max(1.0 + m00 - m11 - m22, 0.0))
+        w, x, y, z = (m21 - m12) / s, 0.25 * s, (m01 + m10) / s, (m02 + m20) / s
+    elif k == 2:
+        s = 2.0 * math.sqrt(max(1.0 - m00 + m11 - m22, 0.0))
+        w, x, y, z = (m02 - m20) / s, (m01 + m10) / s, 0.25 * s, (m12 + m21) / s
+    else:
+        s = 2.0 * math.sqrt(max(1.0 - m00 - m11 + m22, 0.0))
+        w, x, y, z = (m10 - m01) / s, (m02 + m20) / s, (m12 + m21) / s, 0.25 * s
+    if w < 0:
+        w, x, y, z = -w, -x, -y, -z
+    nv = math.sqrt(x * x + y * y + z * z)
+    if nv < 1e-12:
+        return 0.0, 0.0, 0.0
+    f = 2.0 * math.atan2(nv, w) / nv
+    return x * f, y * f, z * f
+
+
+def matrix_to_pose(T) -> tuple[float, float, float, float, float, float]:
+    """UR pose (x, y, z, rx, ry, rz) of a 4x4 transform (as twin.model.ur10.matrix_to_pose)."""
+    T = np.asarray(T, dtype=float)
+    rows = [tuple(float(v) for v in T[i, :3]) for i in range(3)]
+    rx, ry, rz = _rotvec(*rows)
+    return float(T[0, 3]), float(T[1, 3]), float(T[2, 3]), rx, ry, rz
+
+
+def tcp_pose(q, params: UrParams = UR10) -> tuple[float, float, float, float, float, float]:
+    """UR pose of tool0 in base for joints q (RTDE actual_TCP_pose with a zero TCP offset), plain floats."""
+    (r0, r1, r2), (px, py, pz) = fk_rows(q, params)
+    rx, ry, rz = _rotvec(r0, r1, r2)
+    return px, py, pz, rx, ry, rz
 
 
 def _clip_edge(c: float) -> float:
@@ -163,4 +209,4 @@ def ik_nearest(T, q_ref, params: UrParams = UR10) -> np.ndarray:
     return np.array(best)
 
 
-__all__ = ["fk", "fk_rows", "ik_all", "ik_nearest"]
+__all__ = ["fk", "fk_rows", "ik_all", "ik_nearest", "matrix_to_pose", "pose_to_matrix", "tcp_pose"]

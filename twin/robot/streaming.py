@@ -30,7 +30,7 @@ from typing import Any, Sequence
 
 import numpy as np
 
-from twin.model import ur10
+from twin.model import ur10, ur10_fast
 from twin.robot.interfaces import Clock, RobotClosed, RobotError, RobotState, RobotTimeout, SafetyViolation
 from twin.robot.trajectory import JointTrajectory, LineTrajectory, joint_path_for_line, positive_number
 
@@ -92,9 +92,11 @@ class StreamingRobot(abc.ABC):
     # ---- kinematics ---------------------------------------------------------------------------------------
     @property
     def kinematics(self):
-        """An object with fk(q) -> 4x4, ik_nearest(T, q_ref) -> q, pose_to_matrix(x, y, z, rx, ry, rz) -> 4x4."""
+        """An object with fk(q) -> 4x4, ik_nearest(T, q_ref) -> q, pose_to_matrix(x, y, z, rx, ry, rz) -> 4x4
+        (default: twin.model.ur10_fast, the UR10's closed forms in plain floats, equal to twin.model.ur10's to
+        1e-12 and about ten times cheaper on one configuration)."""
         if self._kinematics is None:
-            self._kinematics = ur10
+            self._kinematics = ur10_fast
         return self._kinematics
 
     @kinematics.setter
