@@ -27,7 +27,8 @@ ROWS = {
     "ab1.25-11": ("default", {"ab": 1.25, "hee": 1.15, "rock": math.radians(11.0)}),
     "ab1.25-16": ("default", {"ab": 1.25, "hee": 1.15, "rock": math.radians(16.0)}),
     "ab1.30-12": ("default", {"ab": 1.30, "hee": 1.20, "rock": math.radians(12.0)}),
-    "turn100": ("default", {"steps": 100, "turn_per_pair": math.radians(3.0)}),
+    # a full circle in 100 steps (about 14 mm a step: 1.4 m of path, radius 0.22 m): 7.2 deg per pair
+    "turn100": ("default", {"steps": 100, "turn_per_pair": math.radians(7.2)}),
     "swing-up": ("default", {"start": "swing-up"}),
 }
 
@@ -42,8 +43,8 @@ def run_row(name: str, steps: int) -> dict:
     changes.setdefault("steps", steps)
     gait = gait.with_(**changes)
     start_xy = None
-    if name == "turn100":  # a circle of about 0.45 m radius in front of the robot: start on its far side
-        start_xy = (0.0, -0.1)
+    if name == "turn100":  # the circle (radius ~0.22 m, turning left from heading +x) centred in front of the robot
+        start_xy = (0.0, -0.22)
     with tempfile.TemporaryDirectory() as tmp:
         t0 = time.perf_counter()
         res = run_dry(DryRunConfig(gait=gait, start_xy=start_xy), Path(tmp) / "run", progress=False, plots=False)

@@ -36,7 +36,7 @@ from typing import Callable, Sequence
 import numpy as np
 
 from twin.config import load_toml
-from twin.model import ur10, ur10_fast
+from twin.model import ur10_fast
 from twin.model.ur10 import UR10
 from twin.robot.interfaces import (
     NotRunning,

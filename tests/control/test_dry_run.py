@@ -5,8 +5,6 @@ of the README are measured by benchmarks/bench_gait.py.
 """
 from __future__ import annotations
 
-import json
-import math
 import os
 import signal
 import subprocess

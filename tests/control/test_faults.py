@@ -2,11 +2,8 @@
 (bridge.dry_run.World), with the controller seeing it only through its sensors and its robot."""
 from __future__ import annotations
 
-import json
-import math
 
 import numpy as np
-import pytest
 
 from bridge.dry_run import DryRunConfig, Faults, run_dry
 from twin.model.gait import GaitConfig, MoveConfig

@@ -277,6 +277,7 @@ class RockWalkController:
         #: fusion or bias state); it is taken out of every arrival and extreme the regulator sees
         self.phi_offset = 0.0
         self._last_signed_arrival: float | None = None
+        self._pending_turn = 0.0  # the second half of the last pair's turn, for the next relocation
 
     # ---- frames and the cage -------------------------------------------------------------------------------
     def hole_world(self, tool_base: np.ndarray) -> np.ndarray:
@@ -542,7 +543,12 @@ class RockWalkController:
                 if self.steering.arrived(foot, pair_len):
                     self._stop(StopReason.GOAL, f"at the goal: A' {np.round(foot, 3).tolist()} m")
                     return
-            turn = self.steering.turn(foot, mean_direction(self.leans[-1], self.leans[-2]))
+            # the pair's turn, spread over this relocation and the next one: each changes the pumping by half as
+            # much (a turn tau makes a pair's two relocations differ by tau)
+            tau = self.steering.turn(foot, mean_direction(self.leans[-1], self.leans[-2]))
+            turn, self._pending_turn = 0.5 * tau, 0.5 * tau
+        elif self._pending_turn:
+            turn, self._pending_turn = self._pending_turn, 0.0
         sense = forward_sense(self.kin, phi, gait.hee)
         t_start = max(ev.t_zero_host + gait.move.timing, now + self.lag)
         if gait.kind == "paper":

@@ -30,8 +30,9 @@ E_j (the amplitude itself) takes out what the model gets wrong:
     Delta_k = clip(Delta* - k_db d (a_k - a*) / g + k_i sum_j (A* - E_j), delta_min, delta_max).
 
 Steering. Over a pair of steps the sideways motion cancels and the apex foot A' advances along the mean lean
-direction; a turn is added to the relocation that ends each pair (as the planner's `turn_per_pair`), either
-fixed or, towards a goal, proportional to the heading error and capped.
+direction; a turn per pair (as the planner's `turn_per_pair`: fixed, or proportional to the heading error
+towards a goal and capped) is added half to the relocation that ends the pair and half to the next one, so that
+each changes the pumping by half as much.
 
 Imports nothing from sim/ (and no pybullet).
 """
@@ -119,7 +120,7 @@ class SteeringConfig:
     gain: float = 0.5  # turn per radian of heading error (goal or heading mode)
     # rad per pair: a turn tau makes the pair's two relocations differ by tau, which moves the amplitudes of the
     # following steps by about +-gain_of_the_step_map tau / 2 (0.56 tau at row 1): 3 deg keeps them within 1 deg
-    max_turn: float = math.radians(3.0)
+    max_turn: float = math.radians(3.0)  # the correction's cap (a fixed turn_per_pair comes on top)
     goal_tolerance: float = 0.05  # m: stop when A' is this close to the goal (or would overshoot it)
 
     def __post_init__(self):
@@ -332,7 +333,7 @@ class Steering:
         if lean is None:
             return fixed
         err = wrap(want - lean)
-        return max(-cfg.max_turn, min(cfg.max_turn, cfg.gain * err + fixed))
+        return fixed + max(-cfg.max_turn, min(cfg.max_turn, cfg.gain * err))
 
     def arrived(self, apex_foot, pair_length: float) -> bool:
         """Goal mode: A' within tolerance of the goal, or nearer than half a pair (the next pair would overshoot)."""

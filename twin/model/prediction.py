@@ -261,6 +261,7 @@ def predict(gait: GaitConfig, *, preset: ObjectPreset | str | None = None, dampi
     stopped = "steps"
     foot_history: list[np.ndarray] = []
     leans: list[float] = []
+    pending = 0.0
     for k in range(n_steps):
         held = FixedApex(tuple(apex))
         side = -1.0 if y[1] > 0 else 1.0  # the step ends on the other side
@@ -279,8 +280,11 @@ def predict(gait: GaitConfig, *, preset: ObjectPreset | str | None = None, dampi
         turn = 0.0
         delta = 0.0 if last else reg.relocation(arrival, amp if k > 0 else None)
         leans.append(lean_direction(conf.contact, apex))
-        if not last and k % 2 == 1:
-            turn = steer.turn(apex, mean_direction(leans[-1], leans[-2]))
+        if not last and k % 2 == 1:  # the pair's turn, spread over this relocation and the next (as the controller)
+            tau = steer.turn(apex, mean_direction(leans[-1], leans[-2]))
+            turn, pending = 0.5 * tau, 0.5 * tau
+        elif not last and pending:
+            turn, pending = pending, 0.0
         if gait.goal is not None and k % 2 == 1 and len(foot_history) >= 3:
             pair = float(np.linalg.norm(foot_history[-1] - foot_history[-3]))
             if steer.arrived(apex, pair):

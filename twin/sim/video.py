@@ -6,7 +6,6 @@ frames are taken at `fps` of simulation time (default 20), not every step.
 """
 from __future__ import annotations
 
-import math
 from pathlib import Path
 
 import numpy as np
