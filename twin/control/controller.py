@@ -32,161 +32,25 @@ Imports model/, estimation/ and robot/ only.
 """
 from __future__ import annotations
 
-import enum
 import math
 import time
-from dataclasses import dataclass, field
-from typing import Any, Protocol
 
 import numpy as np
 
 from twin.control.config import ControllerConfig
+from twin.control.phases import FAULTS, ControllerResult, NullLog, Phase, RunLog, StopReason
+from twin.control.relocation import JointPathPlanner, Relocation, Unreachable
 from twin.estimation.estimator import EstimatorConfig, RockingEstimate, RockingEstimator
 from twin.estimation.mount import MountConfig
 from twin.estimation.zero_velocity import (ThresholdConfig, ThresholdTrigger, ZeroVelocityConfig, ZeroVelocityEvent,
                                            ZeroVelocityPredictor)
 from twin.model import ur10, ur10_fast
-from twin.model.dynamics import RockingModel, minimum_jerk
-from twin.model.gait import (AmplitudeRegulator, StepMap, Steering, forward_sense, lean_direction, mean_direction,
-                             rotate_about)
+from twin.model.dynamics import RockingModel
+from twin.model.gait import (AmplitudeRegulator, StepMap, Steering, forward_sense, lean_direction, mean_direction)
 from twin.model.statics import holding_force, ring_offset
 from twin.model.geometry import load_preset
 from twin.model.prediction import fit_step_map
 from twin.robot.interfaces import Clock, Imu, ImuError, ImuSample, Robot, RobotError, RobotState
-
-
-class Phase(enum.Enum):
-    HOLD = "hold"
-    SWING_UP = "swing-up"
-    WALK = "walk"
-    FINISH = "finish"
-    ABORT = "abort"
-    DONE = "done"
-
-
-class StopReason(str, enum.Enum):
-    STEPS = "steps"
-    GOAL = "goal"
-    FALL = "fall"
-    STALL = "stall"
-    COLLAPSE = "collapse"
-    WORKSPACE = "workspace"
-    IMU_SILENT = "imu_silent"
-    IMU_ERROR = "imu_error"
-    ROBOT_ERROR = "robot_error"
-    RELEASE_TIMEOUT = "release_timeout"
-    SWING_UP_FAILED = "swing_up_failed"
-    INTERRUPTED = "interrupted"
-
-
-FAULTS = {StopReason.FALL, StopReason.STALL, StopReason.COLLAPSE, StopReason.WORKSPACE, StopReason.IMU_SILENT,
-          StopReason.IMU_ERROR, StopReason.ROBOT_ERROR, StopReason.RELEASE_TIMEOUT, StopReason.SWING_UP_FAILED,
-          StopReason.INTERRUPTED}
-
-
-class RunLog(Protocol):
-    """Where the controller writes (twin.runs.RunWriter; or nothing)."""
-
-    def signal(self, row: dict) -> None: ...
-
-    def event(self, kind: str, t: float, **data: Any) -> None: ...
-
-
-class _NullLog:
-    def signal(self, row: dict) -> None:
-        pass
-
-    def event(self, kind: str, t: float, **data: Any) -> None:
-        pass
-
-
-def _rz(a: float) -> np.ndarray:
-    c, s = math.cos(a), math.sin(a)
-    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
-
-
-@dataclass
-class Relocation:
-    """One apex move, in the world frame: the apex A (the rod point the ring touches) turned about the vertical
-    through `pivot` by `angle` (path "arc"), or along the straight chord to the same end ("chord"), with a
-    minimum-jerk profile over [t_start, t_start + duration]. The ring leads the rod by the cage's clearance in
-    the direction of the holding force (twin.model.statics: the static force turned with the object, plus
-    push_mass times the apex's acceleration), or keeps its start offset turned with the object (no push
-    offset); the tool's orientation turns by `tool_yaw` only."""
-
-    index: int  # the step it ends (count of steps done)
-    t_zero: float  # host time of the zero it is aimed at
-    t_start: float
-    duration: float
-    angle: float  # rad about +z
-    delta: float  # rad, the regulated magnitude (without the turn)
-    turn: float  # rad, the steering turn in it
-    amplitude: float  # |phi| at the zero, rad
-    path: str
-    pivot: np.ndarray  # (2,) world
-    apex0: np.ndarray  # (3,) world, the apex at the start
-    rod0: np.ndarray  # (3,) world, the rod's direction at the start
-    force0: np.ndarray  # (3,) world, the holding force at the start (N)
-    hole0: np.ndarray  # (3,) world, the ring's centre at the start
-    push_mass: float  # kg (0: no push offset)
-    clearance: float  # m
-    tool_rot0: np.ndarray  # (3, 3) base frame
-    tool_yaw: float  # rad
-    q_path: Any = None  # joint path over the move's time fraction (a cubic spline through IK samples)
-
-    @property
-    def t_end(self) -> float:
-        return self.t_start + self.duration
-
-    def apex_at(self, u: float) -> np.ndarray:
-        """The apex at time fraction u in [0, 1]."""
-        s = minimum_jerk(u)[0]
-        if self.path == "arc":
-            return rotate_about(self.apex0, self.pivot, self.angle * s)
-        end = rotate_about(self.apex0, self.pivot, self.angle)
-        return self.apex0 + s * (end - self.apex0)
-
-    def apex_end(self) -> np.ndarray:
-        return self.apex_at(1.0)
-
-    def hole_at(self, u: float) -> np.ndarray:
-        """The ring's centre (the tool point) at time fraction u, world."""
-        s = minimum_jerk(u)[0]
-        rz = _rz(self.angle * s)
-        a = self.apex_at(u)
-        if self.push_mass <= 0.0:
-            return a + rz @ (self.hole0 - self.apex0)
-        h = 1e-3
-        lo, hi = max(u - h, 0.0), min(u + h, 1.0)
-        acc = np.zeros(3)
-        if hi - lo > 1.5 * h:  # central second difference in time (zero at the move's ends: minimum jerk)
-            acc = (self.apex_at(hi) - 2.0 * a + self.apex_at(lo)) / ((0.5 * (hi - lo)) * self.duration) ** 2
-        return a + ring_offset(rz @ self.force0 + self.push_mass * acc, rz @ self.rod0, self.clearance)
-
-    def q_at(self, t: float) -> np.ndarray:
-        """Joint target at time t (the IK was solved along the move when it was planned; a cubic through 33
-        samples of this smooth path is within microns of the IK everywhere)."""
-        u = min(max((t - self.t_start) / self.duration, 0.0), 1.0)
-        return self.q_path(u)
-
-
-@dataclass
-class ControllerResult:
-    stopped_because: str = ""
-    fault: bool = False
-    message: str = ""
-    steps: int = 0  # zeros that ended a step while walking
-    swing_up_steps: int = 0
-    t_release: float | None = None  # host time the walk began (release / swing-up start)
-    t_end: float | None = None
-    arrivals: list[float] = field(default_factory=list)  # rad, |phi| at each step-ending zero (estimated)
-    amplitudes: list[float] = field(default_factory=list)  # rad, each side's extreme while walking (estimated)
-    step_zero_times: list[float] = field(default_factory=list)  # host time of each step-ending zero
-    relocations: list[dict] = field(default_factory=list)
-    apex_waypoints: list[list[float]] = field(default_factory=list)  # world apex held during each step
-    contacts: list[list[float]] = field(default_factory=list)  # world contact estimate at each zero
-    cost_per_period_s: list[float] = field(default_factory=list)
-    estimator_stats: Any = None  # twin.estimation.estimator.EstimatorStats (live counters)
 
 
 class RockWalkController:
@@ -200,7 +64,7 @@ class RockWalkController:
         gait = cfg.gait
         # the robot's clock unless told otherwise: the IMU's host time stamps must be on the same clock
         self.robot, self.imu, self.clock = robot, imu, clock if clock is not None else robot.clock
-        self.log = log or _NullLog()
+        self.log = log or NullLog()
         self.params = ur10.UR10 if cfg.workcell.arm == "ur10" else ur10.UR10E
         self.preset = load_preset(cfg.preset)
         self.model = RockingModel(self.preset, gait.ab, gait.hee, damping=cfg.damping)
@@ -242,6 +106,9 @@ class RockWalkController:
         self.t_wb = w.world_from_base()
         self.t_bw = np.linalg.inv(self.t_wb)
         self.tcp = np.array(w.tcp_offset, dtype=float)
+        self.planner = JointPathPlanner(self.params, self.t_bw, self.tcp, reach=w.reach,
+                                        joint_speed_caps=self.joint_speed_caps, tcp_speed_cap=self.tcp_speed_cap,
+                                        speed_margin=self.speed_margin)
         # run state
         self.phase = Phase.HOLD if gait.start == "hand" else Phase.SWING_UP
         self.result = ControllerResult()
@@ -286,7 +153,7 @@ class RockWalkController:
         return self.t_wb[:3, :3] @ p + self.t_wb[:3, 3]
 
     def _base(self, p_world) -> np.ndarray:
-        return self.t_bw[:3, :3] @ np.asarray(p_world, dtype=float) + self.t_bw[:3, 3]
+        return self.planner.base(p_world)
 
     def _configuration(self, apex_w, psi: float, phi: float):
         return self.kin.configuration(np.array([apex_w[0], apex_w[1], self.config.gait.hee]), psi, phi)
@@ -589,81 +456,20 @@ class RockWalkController:
         self.log.event("relocation", now, **rec)
 
     def _tool(self, move: Relocation, u: float) -> np.ndarray:
-        """tool0 in the base frame at time fraction u of a move."""
-        rot = _rz(move.tool_yaw * minimum_jerk(u)[0]) @ move.tool_rot0
-        out = np.eye(4)
-        out[:3, :3] = rot
-        out[:3, 3] = self._base(move.hole_at(u)) - rot @ self.tcp
-        return out
+        return self.planner.tool(move, u)
 
-    def _plan(self, move: Relocation, n: int = 32) -> bool:
-        """IK along the whole move (and the reach), its joint-path spline, and its duration: the shortest one
-        from the asked duration up (never shorter) at which no joint exceeds `speed_margin` of the speed caps,
-        nor tool0 the TCP cap (peak speeds of the sampled path; with the push offset the ring's lead grows with
-        the acceleration, so the speeds are not simply proportional to 1/duration: bisection on the duration).
-        False (and a WORKSPACE stop) when it cannot be made."""
-        from scipy.interpolate import CubicSpline
-
+    def _plan(self, move: Relocation) -> bool:
+        """The move's joint path and duration (twin.control.relocation.JointPathPlanner); False (and a
+        WORKSPACE stop) when it cannot be made."""
         asked = move.duration
-        result = self._sample(move, n)
-        if result is None:
+        try:
+            stretched = self.planner.plan(move, self.q_hold)
+        except Unreachable as exc:
+            self._stop(StopReason.WORKSPACE, str(exc))
             return False
-        qs, ratio = result
-        if ratio > 1.0:
-            lo, hi = asked, asked * ratio * 1.05
-            move.duration = hi
-            result = self._sample(move, n)
-            while result is not None and result[1] > 1.0 and hi < 20.0:
-                lo, hi = hi, hi * max(result[1], 1.05)
-                move.duration = hi
-                result = self._sample(move, n)
-            if result is None:
-                return False
-            best = result
-            for _ in range(6):  # bisection: the shortest duration that keeps within the caps, to 1-2 %
-                if hi - lo < 0.02 * hi:
-                    break
-                move.duration = 0.5 * (lo + hi)
-                r = self._sample(move, n)
-                if r is None:
-                    return False
-                if r[1] <= 1.0:
-                    hi, best = move.duration, r
-                else:
-                    lo = move.duration
-            move.duration = hi
-            qs = best[0]
+        if stretched:
             self.log.event("move_stretched", self.clock.now(), duration=move.duration, asked=asked)
-        move.q_path = CubicSpline(np.linspace(0.0, 1.0, n + 1), qs, axis=0)
         return True
-
-    def _sample(self, move: Relocation, n: int):
-        """(joint samples along the move, peak speed / cap ratio) at its current duration; None if unreachable."""
-        q = self.q_hold
-        shoulder = np.array([0.0, 0.0, self.params.d1])
-        reach = self.config.workcell.reach
-        qs, ps = [], []
-        for u in np.linspace(0.0, 1.0, n + 1):
-            tool = self._tool(move, float(u))
-            if np.linalg.norm(tool[:3, 3] - shoulder) > reach:
-                self._stop(StopReason.WORKSPACE, f"the next relocation leaves the reach ({reach} m) of the arm at "
-                                                 f"{np.round(move.hole_at(float(u)), 3).tolist()} m")
-                return None
-            try:
-                q = ur10_fast.ik_nearest(tool, q, self.params)
-            except ValueError as exc:
-                self._stop(StopReason.WORKSPACE, f"the next relocation is unreachable: {exc}")
-                return None
-            qs.append(q)
-            ps.append(tool[:3, 3].copy())
-        qs, ps = np.array(qs), np.array(ps)
-        if np.max(np.abs(np.diff(qs, axis=0))) > math.pi / 4:
-            self._stop(StopReason.WORKSPACE, "the next relocation needs an IK branch flip")
-            return None
-        dq = np.max(np.abs(np.diff(qs, axis=0)), axis=0) * n / move.duration
-        dp = float(np.max(np.linalg.norm(np.diff(ps, axis=0), axis=1))) * n / move.duration
-        caps = np.asarray(self.joint_speed_caps, dtype=float) * self.speed_margin
-        return qs, max(float(np.max(dq / caps)), dp / (self.tcp_speed_cap * self.speed_margin))
 
     # ---- commands ------------------------------------------------------------------------------------------
     def _command(self, now: float) -> np.ndarray | None:
@@ -800,4 +606,4 @@ class RockWalkController:
         self.log.signal(row)
 
 
-__all__ = ["ControllerResult", "Phase", "Relocation", "RockWalkController", "RunLog", "StopReason"]
+__all__ = ["ControllerResult", "Phase", "Relocation", "RockWalkController", "RunLog", "StopReason"]  # (re-exported)
