@@ -1,10 +1,10 @@
 """UR forward and inverse kinematics in plain floats, for the control loop.
 
 twin.model.ur10 is the reference (vectorised numpy, checked against PyBullet to 1e-15); on a single 6-vector its
-array overhead dominates (~0.2 ms a forward kinematics, ~1.5 ms an IK on this machine). These are the same
-closed forms written with scalars: the same 8 branches in the same order, the same singularity and edge rules,
-the same nearest-branch choice (tests/model/test_ur10_fast.py checks both agree to 1e-12), about ten times
-cheaper. Parameters come from twin.model.ur10 (UR10, UR10E): one source. The module has the kinematics
+array overhead dominates the cost. These are the same closed forms written with scalars: the same 8 branches in
+the same order, the same singularity and edge rules, the same nearest-branch choice
+(tests/model/test_ur10_fast.py checks both agree to 1e-12); `python benchmarks/bench_kinematics.py` prints
+the two costs and their ratio. Parameters come from twin.model.ur10 (UR10, UR10E): one source. The module has the kinematics
 interface twin.robot.streaming.StreamingRobot expects (fk, ik_nearest, pose_to_matrix) and is the backends'
 default.
 """
