@@ -13,45 +13,16 @@ import argparse
 import json
 import math
 import sys
-import tempfile
-import time
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-ROWS = {
-    # name: (gait preset, changes)
-    "row1": ("default", {}),
-    "row1-brisk": ("brisk", {}),
-    "row1-paper": ("paper", {}),
-    "ab1.25-11": ("default", {"ab": 1.25, "hee": 1.15, "rock": math.radians(11.0)}),
-    "ab1.25-16": ("default", {"ab": 1.25, "hee": 1.15, "rock": math.radians(16.0)}),
-    "ab1.30-12": ("default", {"ab": 1.30, "hee": 1.20, "rock": math.radians(12.0)}),
-    # a full circle in 100 steps (about 14 mm a step: 1.4 m of path, radius 0.22 m): 7.2 deg per pair
-    "turn100": ("default", {"steps": 100, "turn_per_pair": math.radians(7.2)}),
-    "swing-up": ("default", {"start": "swing-up"}),
-}
+from bridge.walks import WALKS as ROWS  # noqa: E402
+from bridge.walks import run_walk  # noqa: E402
 
 
 def run_row(name: str, steps: int) -> dict:
-    from bridge.dry_run import DryRunConfig, run_dry
-    from twin.model.gait import load_gait
-
-    preset, changes = ROWS[name]
-    gait = load_gait(preset)
-    changes = dict(changes)
-    changes.setdefault("steps", steps)
-    gait = gait.with_(**changes)
-    start_xy = None
-    if name == "turn100":  # the circle (radius ~0.22 m, turning left from heading +x) centred in front of the robot
-        start_xy = (0.0, -0.22)
-    with tempfile.TemporaryDirectory() as tmp:
-        t0 = time.perf_counter()
-        res = run_dry(DryRunConfig(gait=gait, start_xy=start_xy), Path(tmp) / "run", progress=False, plots=False)
-        wall = time.perf_counter() - t0
-    s = dict(res.summary)
-    s["name"], s["wall_total_s"] = name, wall
-    return s
+    return run_walk(name, steps)
 
 
 def main() -> int:

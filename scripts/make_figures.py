@@ -3,6 +3,7 @@
     python -m scripts.make_figures            # every figure, the twin's Fig. 5 runs included (minutes)
     python -m scripts.make_figures --fast     # only the deterministic model figures (seconds)
     python -m scripts.make_figures --only plan_row1 fig5
+    python -m scripts.make_figures --fill-docs  # only rewrite the docs' marked numbers from figures.json
 
 Writes docs/figures/<name>.png and <name>.txt (the table beside each figure) and docs/figures/figures.json:
 for each figure its command, files and named values (the figures the README and docs quote). A number quoted in
@@ -10,7 +11,7 @@ a Markdown file is tied to one of these values by a marker right after it,
 
     **1.189<!--fig plan_row1.displacement_m:.3f--> m**
 
-(invisible when rendered); tests/scripts/test_figures.py checks that every marked number equals its value
+(invisible when rendered); every run rewrites those numbers from the record; tests/scripts/test_figures.py checks that every marked number equals its value
 formatted so, that figures.json holds what the code gives now for the fast figures (recomputed in the test), and
 that the committed tables equal the fast figures' tables. A figure that needs the twin (slow) is recomputed only
 here; the test checks the README against its recorded values and its table's model columns against the code.
@@ -24,6 +25,7 @@ import argparse
 import json
 import math
 import os
+import re
 import sys
 from dataclasses import dataclass
 from pathlib import Path
@@ -147,6 +149,53 @@ def make_fig5_period(write: bool) -> Result:
     return _fig5(write, twin=True)
 
 
+DRY_KEYS = ("steps", "stopped_because", "fell", "displacement_m", "duration_s", "speed_cm_s", "amplitude_deg_mean",
+            "amplitude_deg_sd", "predicted_displacement_m", "ideal_displacement_m", "heading_error_deg")
+
+
+def dry_table(rows: dict) -> str:
+    """The dry-run table (the README's): one line per walk."""
+    head = (f"{'walk':11s} {'steps':>5s} {'stopped':>9s} {'walked m':>8s} {'time s':>7s} {'cm/s':>5s} "
+            f"{'amplitude deg':>13s} {'predicted m':>11s} {'diff %':>6s} {'ideal m':>7s} {'heading deg':>11s}")
+    lines = [head]
+    for name, r in rows.items():
+        lines.append(f"{name:11s} {r['steps']:5d} {r['stopped_because']:>9s} {r['displacement_m']:8.3f} "
+                     f"{r['duration_s']:7.1f} {r['speed_cm_s']:5.2f} {r['amplitude_deg_mean']:6.2f} +- "
+                     f"{r['amplitude_deg_sd']:4.2f} {r['predicted_displacement_m']:11.3f} "
+                     f"{r['prediction_error_pct']:+6.1f} {r['ideal_displacement_m']:7.3f} "
+                     f"{r['heading_error_deg']:+11.1f}")
+    lines.append("paper, Table I row 1 (robot): 0.40 +- 0.02 m in 62 +- 1 s, 0.63 cm/s; dpred 0.43 m")
+    return "\n".join(lines) + "\n"
+
+
+def make_dry_runs(write: bool) -> Result:
+    """The walks of bridge.walks in the twin (40 steps; the turning walk 100): slow (minutes of PyBullet)."""
+    import shutil
+    import tempfile
+
+    from bridge.walks import WALKS, run_walk
+
+    rows = {}
+    files = []
+    with tempfile.TemporaryDirectory() as tmp:
+        for name in WALKS:
+            print(f"make_figures: dry run {name} ...", file=sys.stderr, flush=True)
+            out = Path(tmp) / name
+            s = run_walk(name, 40, out, plots=(name == "row1"))
+            r = {k: s[k] for k in DRY_KEYS}
+            pred = r["predicted_displacement_m"]
+            r["prediction_error_pct"] = 100.0 * (r["displacement_m"] / pred - 1.0) if pred else math.nan
+            rows[name.replace(".", "_").replace("-", "_")] = r
+            if write and name == "row1":
+                for png in ("rocking", "walk"):
+                    dst = FIG_DIR / f"dry_row1_{png}.png"
+                    shutil.copyfile(out / f"{png}.png", dst)
+                    files.append(_rel(dst))
+    worst = max(abs(r["prediction_error_pct"]) for r in rows.values() if math.isfinite(r["prediction_error_pct"]))
+    flat = {f"{n}_{k}": v for n, r in rows.items() for k, v in r.items()}  # the markers' keys: walk_key
+    return Result({**flat, "prediction_error_pct_abs_max": worst}, dry_table(rows), tuple(files))
+
+
 FIGURES = {f.name: f for f in (
     Figure("plan_row1", "rockwalk " + " ".join(PLAN_ROW1) + " --plot docs/figures/plan_row1.png", False,
            make_plan_row1),
@@ -154,6 +203,7 @@ FIGURES = {f.name: f for f in (
     Figure("fig5_model", "rockwalk " + " ".join(FIG5), False, make_fig5_model),
     Figure("fig5_period", "rockwalk " + " ".join(FIG5) + " --twin --plot docs/figures/fig5_period.png", True,
            make_fig5_period),
+    Figure("dry_runs", "python benchmarks/bench_gait.py (each: rockwalk sim --gait G ...)", True, make_dry_runs),
 )}
 
 
@@ -195,6 +245,49 @@ def make(names, *, write: bool = True) -> dict:
     return record
 
 
+MARKER = re.compile(r"<!--fig ([A-Za-z0-9_]+)\.([A-Za-z0-9_]+):([^>]*?)-->")
+NUMBER_BEFORE = re.compile(r"[-+]?\d+(?:\.\d+)?(?:e[-+]?\d+)?$")
+
+
+def markdown_files() -> list[Path]:
+    return [ROOT / "README.md", *sorted((ROOT / "docs").rglob("*.md"))]
+
+
+def fill_text(text: str, record: dict) -> tuple[str, list[str]]:
+    """`text` with the number written right before each marker replaced by the recorded value in the marker's
+    format; and the markers whose value the record does not hold (left as they are)."""
+    out, pos, missing = [], 0, []
+    for m in MARKER.finditer(text):
+        if text[max(0, m.start() - 1):m.start()] == "`":
+            continue  # a marker shown as code
+        fig, key, fmt = m.groups()
+        value = record.get(fig, {}).get("values", {}).get(key)
+        num = NUMBER_BEFORE.search(text, pos, m.start())
+        if value is None or num is None:
+            missing.append(f"{fig}.{key}")
+            continue
+        out.append(text[pos:num.start()])
+        out.append(format(value, fmt))
+        out.append(m.group(0))
+        pos = m.end()
+    out.append(text[pos:])
+    return "".join(out), missing
+
+
+def fill_docs(record: dict) -> list[str]:
+    """Rewrite the marked numbers of README.md and docs/*.md from the record; the files changed."""
+    changed = []
+    for path in markdown_files():
+        text = path.read_text()
+        new, missing = fill_text(text, record)
+        for k in missing:
+            print(f"make_figures: {path.relative_to(ROOT)}: no recorded value for {k}", file=sys.stderr)
+        if new != text:
+            path.write_text(new)
+            changed.append(_rel(path))
+    return changed
+
+
 def main(argv=None) -> int:
     p = argparse.ArgumentParser(prog="python -m scripts.make_figures", description=__doc__.split("\n\n")[0],
                                 allow_abbrev=False)
@@ -202,7 +295,13 @@ def main(argv=None) -> int:
     g.add_argument("--fast", action="store_true", help="only the figures that need no twin run (seconds)")
     g.add_argument("--only", nargs="+", choices=sorted(FIGURES), metavar="NAME",
                    help=f"only these figures ({', '.join(sorted(FIGURES))})")
+    g.add_argument("--fill-docs", action="store_true",
+                   help="only rewrite the marked numbers of README.md and docs/ from figures.json (no figure runs)")
     args = p.parse_args(argv)
+    if args.fill_docs:
+        for f in fill_docs(load_record()):
+            print(f"filled {f}")
+        return 0
     os.environ.setdefault("MPLBACKEND", "Agg")
     from scripts.cli import silence_pybullet_banner
 
@@ -212,6 +311,8 @@ def main(argv=None) -> int:
     for name in names:
         print(f"{name}: {', '.join(record[name]['files']) or '(values only)'}")
     print(f"wrote {_rel(FIGURES_JSON)}")
+    for f in fill_docs(record):
+        print(f"filled {f}")
     return 0
 
 

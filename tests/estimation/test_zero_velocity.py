@@ -148,3 +148,35 @@ def test_realistic_imu_meets_the_timing_targets_and_the_delay_model_is_what_remo
             assert st.sd < t_st.sd, (st.summary("predictor"), t_st.summary("threshold"))
     # without the sample-age + gyro-filter delay the zeros are announced late by about that delay (12 ms)
     assert means[1] - means[0] == pytest.approx(0.012, abs=0.002)
+
+
+def _estimate(t, phi, w):
+    return RockingEstimate(t_device=t, t_host=t, phi=phi, phi_dot=w, theta=0.37, theta_dot=0.0, psi_dot=0.0,
+                           gyro_bias=(0.0, 0.0, 0.0), phi_sd=1e-3, phi_dot_sd=1e-3, used_angles=True, used_gyro=True)
+
+
+def test_a_wobble_on_the_inward_half_neither_fires_nor_hides_the_next_zero():
+    """The counter-roll of a relocation just after a zero can turn phi_dot through 0 twice while phi keeps its
+    sign (a dip on the inward half). That is no turning point of the swing: the predictor must fire once per
+    swing, on the swing's side, and still fire for the swing after the wobble."""
+    model = RockingModel(load_preset("cad_1p04kg"), AB, HEE, damping=0.02)
+    pred = ZeroVelocityPredictor(ReducedTable(model, HEE), ZeroVelocityConfig(latency=0.0))
+    dt = 0.005
+    t = np.arange(0.0, 6.0, dt)
+    tr = model.simulate_fixed(math.radians(14.0), 6.0, t_eval=t, outputs=False)
+    zeros = [z for z in tr.events if 0.2 < z < 5.8]
+    t_w = zeros[0] + 0.15  # a dip after the first zero, on the inward half: phi keeps its sign, phi_dot flips twice
+    bump = 0.03 * np.exp(-((t - t_w) / 0.05) ** 2)
+    sign0 = math.copysign(1.0, float(np.interp(zeros[0], t, tr.phi)))
+    phi = tr.phi - sign0 * bump
+    w = np.gradient(phi, dt)
+    window = np.abs(t - t_w) < 0.12
+    assert np.any(np.diff(np.sign(w[window])) != 0), "the wobble must turn phi_dot through zero"
+    assert np.all(np.sign(phi[window]) == sign0)
+    events = [e for e in (pred.update(_estimate(float(ti), float(p), float(v))) for ti, p, v in zip(t, phi, w))
+              if e is not None]
+    sides = [math.copysign(1.0, e.phi_at_zero) for e in events]
+    want = [math.copysign(1.0, float(np.interp(z, t, tr.phi))) for z in zeros]
+    assert sides[:len(want)] == want and len(events) in (len(want), len(want) + 1)
+    for e, z in zip(events, zeros):
+        assert abs(e.t_zero_host - z) < 0.02

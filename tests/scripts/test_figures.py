@@ -122,3 +122,14 @@ def test_marker_parser_reads_the_number_before_it():
             "as code `<!--fig NAME.KEY:FMT-->`")
     assert _marks_in(text) == [("plan_row1", "displacement_m", ".3f", "1.189"), ("plan_row1", "leaf_gap_mm", ".1f", "7.5"),
                                ("fig5_period", "twin_error_pct_worst", "+.2f", "+1.44"), ("a", "b", ".1f", None)]
+
+
+def test_fill_text_rewrites_the_number_before_each_marker_from_the_record():
+    rec = {"f": {"values": {"a": 1.23456, "n": 7}}}
+    text = ("x 9.999<!--fig f.a:.3f--> m, -3<!--fig f.n:d--> steps, `<!--fig f.a:.1f-->` shown as code, "
+            "2.0<!--fig f.zz:.1f--> unknown")
+    new, missing = mf.fill_text(text, rec)
+    assert new == ("x 1.235<!--fig f.a:.3f--> m, 7<!--fig f.n:d--> steps, `<!--fig f.a:.1f-->` shown as code, "
+                   "2.0<!--fig f.zz:.1f--> unknown")
+    assert missing == ["f.zz"]
+    assert [m[3] for m in _marks_in(new)] == ["1.235", "7", "2.0"]
