@@ -316,7 +316,7 @@ class RockWalkController:
         est = self.est
         if est is None:
             return
-        if self.phase in (Phase.WALK, Phase.SWING_UP) and not self._moving(now - sup.after_move):
+        if self.phase in (Phase.WALK, Phase.SWING_UP) and not self._moved_within(now - sup.after_move, now):
             # not during a relocation (and `after_move` after it): the fused orientation the estimator reads is
             # off by the apex's acceleration then (the BNO055 takes it for tilt), and the fixed-apex model too
             if abs(est.theta - self.theta_eq) > sup.tilt_margin or abs(est.phi) > sup.phi_max:
@@ -331,6 +331,12 @@ class RockWalkController:
                 return
         if self.phase is Phase.HOLD and now - self.t_begin > sup.release_timeout:
             self._stop(StopReason.RELEASE_TIMEOUT, f"no release within {sup.release_timeout} s")
+
+    def _moved_within(self, t0: float, t1: float) -> bool:
+        """A relocation ran (as the arm executes it: until the lag after its end) at some time in [t0, t1]."""
+        if self.move is not None and self.move.t_start <= t1 and self.move.t_end + self.lag >= t0:
+            return True
+        return self.move_end is not None and self.move_start <= t1 and self.move_end + self.lag >= t0
 
     def _moving(self, now: float) -> bool:
         """A relocation runs at `now` (its end as the arm executes it: the lag after the commands)."""
