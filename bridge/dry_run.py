@@ -186,9 +186,15 @@ def _check_reachable(ccfg: ControllerConfig, scene: Scene, gait: GaitConfig, sta
             raise ValueError(f"--goal {gait.goal[0]:g} {gait.goal[1]:g}: out of the arm's reach: {s:.2f} m along the "
                              f"way the apex would be at ({at[0]:.2f}, {at[1]:.2f}) m: {why}")
         return
-    length = prediction.displacement if prediction is not None else 0.016 * gait.steps
-    pair = 2.0 * length / max(gait.steps, 1)
-    path = expected_path(apex_w[:2], gait.heading, length, gait.turn_per_pair, pair)
+    way = np.asarray(prediction.waypoints, dtype=float) if prediction is not None else np.zeros((0, 3))
+    if len(way) >= 2:
+        # the path the prediction walks (the 3D model, the same rule: a turning walk's A' also jogs sideways at
+        # every turn, about |GA'| times the turn, so its circle is wider than the turns alone make it)
+        path = way[:, :2] - way[0, :2] + apex_w[:2]
+        length = float(np.sum(np.linalg.norm(np.diff(path, axis=0), axis=1)))
+    else:
+        length = 0.016 * gait.steps
+        path = expected_path(apex_w[:2], gait.heading, length, gait.turn_per_pair, 2.0 * length / max(gait.steps, 1))
     bad = first_unreachable(w, tool, q0, apex_w, path)
     if bad is not None:
         s, at, why = bad

@@ -119,8 +119,14 @@ class ControllerConfig:
     swing_up: SwingUpConfig = field(default_factory=SwingUpConfig)
     preset: str = "cad_1p04kg"  # the object model (twin.model.geometry preset)
     damping: float = 0.07  # N m s/rad, the model's damper (the estimator's and the step map's)
+    #: where the tracked heading psi comes from: "imu" (the fused orientation's base-normal azimuth, referenced
+    #: to the start pose: twin.estimation.heading) or "rate" (the estimator's psi_dot integrated, which drifts
+    #: with the rate model's errors: about 1.3 deg/s in a turning dry run)
+    heading_source: str = "imu"
 
     def __post_init__(self):
+        if self.heading_source not in ("imu", "rate"):
+            raise ValueError(f"controller heading_source must be 'imu' or 'rate', got {self.heading_source!r}")
         if not (isinstance(self.damping, (int, float)) and math.isfinite(self.damping) and self.damping >= 0):
             raise ValueError(f"controller damping must be >= 0 N m s/rad, got {self.damping!r}")
 

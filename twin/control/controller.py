@@ -40,6 +40,7 @@ import numpy as np
 from twin.control.config import ControllerConfig
 from twin.control.phases import FAULTS, ControllerResult, NullLog, Phase, RunLog, StopReason
 from twin.control.relocation import JointPathPlanner, Relocation, Unreachable
+from twin.estimation.heading import HeadingTracker
 from twin.estimation.estimator import EstimatorConfig, RockingEstimate, RockingEstimator
 from twin.estimation.mount import MountConfig
 from twin.estimation.zero_velocity import (ThresholdConfig, ThresholdTrigger, ZeroVelocityConfig, ZeroVelocityEvent,
@@ -123,6 +124,7 @@ class RockWalkController:
         self.est: RockingEstimate | None = None
         self.psi = 0.0  # tracked heading, rad
         self._psi_t: float | None = None
+        self.heading = HeadingTracker(self.estimator.r_bs) if cfg.heading_source == "imu" else None
         self.last_sample_host: float | None = None
         self.t_begin: float | None = None
         self.t_last_zero: float | None = None
@@ -252,6 +254,8 @@ class RockWalkController:
         self.t_begin = now
         phi0 = gait.rock if gait.start == "hand" else 0.0
         self.psi = self.kin.psi_for_lean(phi0, gait.hee, gait.heading)
+        if self.heading is not None:
+            self.heading.reference(self.psi)  # the fused heading's changes are followed from here
         self.apex_w = self._apex_from_hole(self.hole_world(self.tool_hold), self.psi, phi0)
         h = self.apex_height()
         if abs(h - gait.hee) > 0.02:
@@ -281,7 +285,15 @@ class RockWalkController:
                 self._on_zero(ev, now)
             return
         t_state = est.t_device if est.t_state is None else est.t_state
-        if self._psi_t is not None and not est.reset:
+        psi_m = None
+        if self.heading is not None:
+            try:
+                psi_m = self.heading.update(s.quat)
+            except ValueError:
+                psi_m = None
+        if psi_m is not None:
+            self.psi = psi_m
+        elif self._psi_t is not None and not est.reset:
             self.psi += est.psi_dot * (t_state - self._psi_t)
         self._psi_t = t_state
         self.est = est

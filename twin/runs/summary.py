@@ -9,8 +9,9 @@ Definitions (also in the README):
 - `duration_s`: release to the last step zero; `speed_cm_s` = displacement / duration;
 - `amplitude_deg_mean` / `_sd`: the amplitude of each half-swing of the walk -- the extreme true |phi| between
   two sign changes (twin.model.gait) --, after the third (the estimator's figure beside it: `est_amplitude_deg_*`);
-- `heading_error_deg`: direction of the displacement against the commanded heading (goal mode: the direction
-  to the goal from the start);
+- `heading_error_deg`: direction of travel against the commanded heading (goal mode: the direction to the goal
+  from the start); the travel is the disk centre's, between the second step zero and the last one on the same
+  side (the hand's release pose is not a turning point of the steady zigzag; from 4 steps on);
 - `zero_timing_ms_mean` / `_sd`: the controller's forecast zero minus the true zero of the free swing (the
   vertex of a parabola fitted to the true phi just before the forecast).
 """
@@ -108,6 +109,13 @@ def summarize(run_dir: str | Path, result, gait: GaitConfig, *, prediction=None,
         d = np.array([cx[i1] - cx[i0], cy[i1] - cy[i0]])
         out["displacement_m"] = float(np.hypot(*d))
         travel = math.atan2(d[1], d[0])
+        if len(step_zero_times) >= 4:
+            # the direction of travel between two turning points on the same side after the first relocation (the
+            # release pose differs from the gait's: the hand's start is not a turning point of the steady zigzag)
+            j0 = 1
+            j1 = len(step_zero_times) - 1 - ((len(step_zero_times) - 1 - j0) % 2)
+            k0, k1 = _nearest(t, step_zero_times[j0]), _nearest(t, step_zero_times[j1])
+            travel = math.atan2(cy[k1] - cy[k0], cx[k1] - cx[k0])
         want = gait.heading if gait.goal is None else math.atan2(gait.goal[1] - start_xy[1], gait.goal[0] - start_xy[0])
         out["heading_error_deg"] = math.degrees((travel - want + math.pi) % (2 * math.pi) - math.pi)
         t_walk_end = step_zero_times[-1]
