@@ -191,7 +191,7 @@ def _check_reachable(ccfg: ControllerConfig, scene: Scene, gait: GaitConfig, sta
         # the path the prediction walks (the 3D model, the same rule: a turning walk's A' also jogs sideways at
         # every turn, about |GA'| times the turn, so its circle is wider than the turns alone make it)
         path = way[:, :2] - way[0, :2] + apex_w[:2]
-        length = float(np.sum(np.linalg.norm(np.diff(path, axis=0), axis=1)))
+        length = float(np.sum(np.linalg.norm(np.diff(path[::2], axis=0), axis=1)))  # along the pairs: no zigzag
     else:
         length = 0.016 * gait.steps
         path = expected_path(apex_w[:2], gait.heading, length, gait.turn_per_pair, 2.0 * length / max(gait.steps, 1))

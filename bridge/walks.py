@@ -30,10 +30,11 @@ WALKS: dict[str, Walk] = {
                       what="AB 1.25 m, hee 1.15 m, 16 deg"),
     "ab1.30-12": Walk("default", {"ab": 1.30, "hee": 1.20, "rock": math.radians(12.0)},
                       what="AB 1.30 m, hee 1.20 m, 12 deg"),
-    # a full circle in 100 steps (about 14 mm a step: 1.4 m of path, radius 0.22 m): 7.2 deg per pair, the
-    # circle centred in front of the robot (turning left from heading +x)
-    "turn100": Walk("default", {"steps": 100, "turn_per_pair": math.radians(7.2)}, start_xy=(0.0, -0.22),
-                    what="row 1, 100 steps turning 7.2 deg per pair (a circle in front of the robot)"),
+    # 100 steps straight along the front of the robot (about 1.4 m at 14 mm a step), where the reach band is
+    # widest: a turning walk cannot stay in reach for 100 steps (each turn also jogs A' sideways by about |GA'|
+    # times the turn, so its circle is about 1 m across whatever the turn rate: docs/gait.md)
+    "straight100": Walk("default", {"steps": 100}, start_xy=(-0.72, -0.45),
+                        what="row 1, 100 steps straight across the robot's front (y = -0.45 m)"),
     "swing-up": Walk("default", {"start": "swing-up"}, what="row 1 from rest, swung up by the arm"),
 }
 
