@@ -462,7 +462,7 @@ class RockWalkController:
                           apex0=apex_w.copy(), rod0=rod0, force0=f0, hole0=self.hole_world(self.tool_hold),
                           push_mass=gait.move.push_mass if gait.move.push_offset else 0.0,
                           clearance=self.config.workcell.cage_clearance, tool_rot0=self.tool_hold[:3, :3].copy(),
-                          tool_yaw=angle if gait.move.turn_tool else turn)
+                          tool_yaw=turn + gait.move.tool_turn * (angle - turn))
         if not self._plan(move):
             return
         self.move = move
@@ -538,7 +538,7 @@ class RockWalkController:
                           apex0=apex_w.copy(), rod0=rod0, force0=f0, hole0=self.hole_world(self.tool_hold),
                           push_mass=gait.move.push_mass if gait.move.push_offset else 0.0,
                           clearance=self.config.workcell.cage_clearance, tool_rot0=self.tool_hold[:3, :3].copy(),
-                          tool_yaw=angle if gait.move.turn_tool else 0.0)
+                          tool_yaw=gait.move.tool_turn * angle)
         if self._plan(move):
             self.move = move
             self.t_last_zero = now

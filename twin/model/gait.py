@@ -83,7 +83,12 @@ class MoveConfig:
     # the rod; without it the rod crosses the hole during fast moves and slides along its axis (AB drifts)
     push_offset: bool = True
     push_mass: float = 0.3  # kg, the part of the object's mass the apex accelerates (measured in the twin)
-    turn_tool: bool = False  # turn the tool with the whole relocation (not only with the steering turns)
+    # how much of the relocation's turn the tool (the cage's ring) turns with, besides the steering turn: 0 keeps
+    # the ring's orientation, 1 turns it with the object. The rod turns with the object, so a ring that stays
+    # put is misaligned with it by up to the relocation angle after each move, and the tilted contact pushes
+    # the rod along its axis: the rod slides through the ring and the object's tilt drifts (row 1, 40 steps:
+    # 0 -> the caged point 37 mm further from B, tilt -4.8 deg; 1 -> 15 mm nearer, +1.6 deg; measured in the twin)
+    tool_turn: float = 0.0
 
     def __post_init__(self):
         if self.path not in PATHS:
@@ -91,6 +96,7 @@ class MoveConfig:
         _finite("move duration (s)", self.duration, 0.05, 2.0)
         _finite("move timing (s)", self.timing, 0.0, 1.0)
         _finite("move push_mass (kg)", self.push_mass, 0.0, 10.0)
+        _finite("move tool_turn", self.tool_turn, 0.0, 1.0)
 
 
 @dataclass(frozen=True)
