@@ -22,11 +22,12 @@ ALLOWED = {
     "estimation": {"model", "robot"},
     "control": {"model", "estimation", "robot"},
     "analysis": set(),
+    "runs": {"model", "analysis"},
     "sim": {"model", "robot"},
     "experiments": {"model", "sim", "robot", "estimation", "analysis"},
 }
 #: parts that must not load pybullet, even indirectly
-NO_PYBULLET = ("model", "estimation", "robot", "control", "analysis")
+NO_PYBULLET = ("model", "estimation", "robot", "control", "analysis", "runs")
 
 
 def _modules(pkg: Path):

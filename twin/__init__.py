@@ -7,6 +7,7 @@
     control/      the rock-and-walk controller (uses model/, estimation/ and robot/ only)
     experiments/  experiments run on the twin (free rocking, Fig. 5)
     analysis/     signal analysis shared by experiments, runs and comparisons
+    runs/         run folders: writing, reading, summaries and plots of dry and live runs
 
 Nothing in twin imports bridge or scripts.
 """

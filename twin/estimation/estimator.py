@@ -78,7 +78,10 @@ class EstimatorConfig:
     accel_noise: float = 0.05  # rad/s^2/sqrt(Hz): white phi_ddot model error (continuous spectral density sqrt)
     tilt_noise: float = math.radians(0.2)  # rad/sqrt(s): random walk of theta off the rolling coupling
     rate_dev_sd: float = 0.002  # rad/s, steady-state sd of the theta_dot / psi_dot deviations (apex held)
-    rate_dev_sd_moving: float = 0.5  # rad/s, the same while the arm moves the apex (see apex_moving())
+    rate_dev_sd_moving: float = 0.5  # rad/s, the psi_dot deviation while the arm moves the apex (apex_moving())
+    accel_noise_moving: float = 1.0  # rad/s^2/sqrt(Hz): phi_ddot model error while the apex moves (the counter-roll)
+    angle_noise_moving: float = math.radians(2.0)  # rad, phi_m / theta_m sd while the apex accelerates (the
+    #                              fusion takes the apex's acceleration for tilt: 3 deg seen on a 0.4 s, 10 cm move)
     rate_dev_tau: float = 0.3  # s, their correlation time
     bias_sd0: float = math.radians(1.0)  # rad/s, initial sd of each bias (BNO055 zero-rate offset, typical)
     bias_walk: float = math.radians(0.01)  # rad/s/sqrt(s)
@@ -100,7 +103,8 @@ class EstimatorConfig:
             v = getattr(self, name)
             if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
                 raise ValueError(f"estimator {name} must be a positive number, got {v!r}")
-        for name in ("damping", "tilt_noise", "rate_dev_sd", "rate_dev_sd_moving", "bias_walk", "sigma_beta",
+        for name in ("damping", "tilt_noise", "rate_dev_sd", "rate_dev_sd_moving", "accel_noise_moving",
+                     "angle_noise_moving", "bias_walk", "sigma_beta",
                      "sample_delay", "sample_age_sd", "tilt_error_sd"):
             v = getattr(self, name)
             if not (isinstance(v, (int, float)) and math.isfinite(v) and v >= 0):
@@ -279,18 +283,33 @@ class RockingEstimator:
         self._rejects = 0
         self.last_nis = (0.0, 0.0)
         self._moving = False
+        self._held = False
+        self.last_z: np.ndarray | None = None  # the last sample's measurement [theta_m, phi_m, gyro x y z]
 
     def apex_moving(self, moving: bool) -> None:
-        """Tell the filter the arm is moving the apex (True) or holding it (False).
+        """Tell the filter the arm is moving the apex horizontally (True) or holding it (False).
 
-        While moving, the fixed-apex rolling coupling no longer holds: the theta_dot / psi_dot deviations get the
-        larger `rate_dev_sd_moving`, their covariance is opened up once, and the gyro is not gated."""
+        A horizontal apex move keeps the apex height, so the tilt stays the closed-form function of phi and h
+        (the rim on the floor, the apex h above it: theta = tilt(phi, h), whatever the apex's horizontal motion)
+        and the theta_dot coupling holds; what no longer holds is the heading rate (the object yaws with the
+        move: the psi_dot deviation gets `rate_dev_sd_moving`, its covariance opened up once) and the free
+        rocking dynamics (the counter-roll: phi_ddot gets `accel_noise_moving`); the fused angles carry the
+        apex's acceleration (their noise becomes `angle_noise_moving`); the gyro is not gated."""
         moving = bool(moving)
+        cfg = self.config
         if moving and not self._moving and self._t is not None:
-            P = self.ukf.P
-            P[3, 3] += self.config.rate_dev_sd_moving ** 2
-            P[4, 4] += self.config.rate_dev_sd_moving ** 2
+            self.ukf.P[4, 4] += cfg.rate_dev_sd_moving ** 2
+        if moving != self._moving:
+            ang = cfg.angle_noise_moving if moving else cfg.angle_noise
+            self._Rm = np.diag([ang ** 2] * 2 + [cfg.gyro_noise ** 2] * 3)
         self._moving = moving
+
+    def held(self, held: bool) -> None:
+        """Tell the filter something other than the rim and the apex holds the object (a hand before the
+        release: True) or not (False). While held, the rocking dynamics is switched off in the process model
+        (phi_ddot = 0, the accel_noise random walk only): otherwise gravity's pull in the model argues with a
+        rest the sensor sees, and the filter drags phi towards 0 and pushes the difference into the gyro biases."""
+        self._held = bool(held)
 
     # -- models (vectorised over sigma points, rows of S) ----------------------------------------------------
     def _coupling(self, phi, th):
@@ -313,11 +332,12 @@ class RockingEstimator:
         hs = dt / n
         decay = math.exp(-hs / cfg.rate_dev_tau)
         tab = self.table
+        held = self._held
         for _ in range(n):
             # (phi, phi_dot): explicit midpoint rule; theta: Heun's rule on the rolling coupling
-            a1 = tab.accel(phi, w)
+            a1 = 0.0 if held else tab.accel(phi, w)
             wm = w + 0.5 * hs * a1
-            a2 = tab.accel(phi + 0.5 * hs * w, wm)
+            a2 = 0.0 if held else tab.accel(phi + 0.5 * hs * w, wm)
             thd0 = kth * w + eth
             phi = phi + hs * wm
             w = w + hs * a2
@@ -354,14 +374,14 @@ class RockingEstimator:
     def _Q(self, dt):
         cfg = self.config
         q = np.zeros((self.nx, self.nx))
-        qa = cfg.accel_noise ** 2
+        qa = (cfg.accel_noise_moving if self._moving else cfg.accel_noise) ** 2
         q[0, 0] = qa * dt ** 3 / 3
         q[0, 1] = q[1, 0] = qa * dt ** 2 / 2
         q[1, 1] = qa * dt
         q[2, 2] = cfg.tilt_noise ** 2 * dt
-        sd = cfg.rate_dev_sd_moving if self._moving else cfg.rate_dev_sd
-        dev = sd ** 2 * (1 - math.exp(-2 * dt / cfg.rate_dev_tau))
-        q[3, 3] = q[4, 4] = dev
+        f = 1 - math.exp(-2 * dt / cfg.rate_dev_tau)
+        q[3, 3] = cfg.rate_dev_sd ** 2 * f
+        q[4, 4] = (cfg.rate_dev_sd_moving if self._moving else cfg.rate_dev_sd) ** 2 * f
         q[5, 5] = q[6, 6] = q[7, 7] = cfg.bias_walk ** 2 * dt
         if self.nx > NX:
             q[NX, NX] = q[NX + 1, NX + 1] = cfg.tilt_error_sd ** 2 * (1 - math.exp(-2 * dt / cfg.tilt_error_tau))
@@ -488,6 +508,7 @@ class RockingEstimator:
         st.samples += 1
         try:
             z = self.measure(sample)
+            self.last_z = z
             t = float(sample.t_device)
             if not math.isfinite(t):
                 raise ValueError("non-finite t_device")

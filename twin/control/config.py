@@ -1,0 +1,114 @@
+"""The controller's configuration: the gait (twin.model.gait.GaitConfig) plus where the robot stands, how the
+end-effector holds the apex, supervision limits and the start procedures. Frozen; TOML via twin.config.
+
+Frames. The controller commands the arm in the robot's base frame and reasons about the object in the world
+(floor) frame: z up, the floor at z = 0. `Workcell` says where the base stands in that frame (a pedestal height
+and a yaw), and where the apex is on the tool: the centre of the cage's hole, `tcp_offset` in tool0's frame.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from twin.config import finite_tuple
+from twin.model.gait import GaitConfig
+
+ARMS = ("ur10", "ur10e")
+
+
+def _pos(name: str, v, lo: float = 0.0, hi: float = math.inf) -> float:
+    if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) or not lo < v <= hi:
+        raise ValueError(f"controller {name} must be a number in ({lo}, {hi}], got {v!r}")
+    return float(v)
+
+
+@dataclass(frozen=True)
+class Workcell:
+    """The robot base in the world and the apex on the tool."""
+
+    base_position: tuple[float, float, float] = (0.0, -0.9, 1.0)  # m, robot base origin in the world
+    base_yaw: float = math.pi / 2  # rad about +z
+    tcp_offset: tuple[float, float, float] = (0.0, 0.0, 0.2)  # m, hole centre (the apex) in tool0's frame
+    floor_height: float = 0.0  # m, the plane the rim rolls on (the twin: its 1 mm edge rounding)
+    arm: str = "ur10"  # "ur10" (CB3) or "ur10e"
+    reach: float = 1.20  # m, largest distance from the shoulder the apex may be asked to go to (UR10: ~1.3)
+
+    def __post_init__(self):
+        object.__setattr__(self, "base_position", finite_tuple(self.base_position, 3, "workcell base_position"))
+        object.__setattr__(self, "tcp_offset", finite_tuple(self.tcp_offset, 3, "workcell tcp_offset"))
+        if not math.isfinite(self.base_yaw):
+            raise ValueError(f"workcell base_yaw must be finite, got {self.base_yaw!r}")
+        if not math.isfinite(self.floor_height):
+            raise ValueError(f"workcell floor_height must be finite, got {self.floor_height!r}")
+        if self.arm not in ARMS:
+            raise ValueError(f"workcell arm must be one of {ARMS}, got {self.arm!r}")
+        _pos("workcell reach (m)", self.reach, 0.0, 1.4)
+
+    def world_from_base(self) -> np.ndarray:
+        c, s = math.cos(self.base_yaw), math.sin(self.base_yaw)
+        t = np.eye(4)
+        t[:3, :3] = [[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]]
+        t[:3, 3] = self.base_position
+        return t
+
+
+@dataclass(frozen=True)
+class SupervisorConfig:
+    """When to stop. Seconds, radians, metres."""
+
+    imu_timeout: float = 0.05  # s without an IMU sample: stop the arm
+    tilt_margin: float = math.radians(12.0)  # |theta - equilibrium tilt| beyond this: the object falls
+    phi_max: float = math.radians(40.0)  # |phi| beyond this: the object falls
+    stall_periods: float = 2.0  # no zero within this many free-rocking periods: stall
+    collapse_fraction: float = 0.4  # amplitude below this fraction of the commanded one, twice: collapse
+    release_speed: float = math.radians(4.0)  # hand start: |phi_dot| above this means the hand let go
+    release_timeout: float = 120.0  # s waiting for the release
+    settle_time: float = 0.6  # s the controller keeps the link alive after a stop (the arm ramps down)
+    after_move: float = 0.3  # s after a relocation before the tilt is checked again
+
+    def __post_init__(self):
+        _pos("imu_timeout (s)", self.imu_timeout, 0.0, 1.0)
+        _pos("tilt_margin (rad)", self.tilt_margin, 0.0, math.pi / 2)
+        _pos("phi_max (rad)", self.phi_max, 0.0, math.pi)
+        _pos("stall_periods", self.stall_periods, 0.5, 20.0)
+        _pos("collapse_fraction", self.collapse_fraction, 0.0, 1.0)
+        _pos("release_speed (rad/s)", self.release_speed, 0.0, 5.0)
+        _pos("release_timeout (s)", self.release_timeout, 0.0, 3600.0)
+        _pos("settle_time (s)", self.settle_time, 0.0, 10.0)
+        _pos("after_move (s)", self.after_move, 0.0, 5.0)
+
+
+@dataclass(frozen=True)
+class SwingUpConfig:
+    """Start from rest (phi = 0): wait `rest` s for the estimator to settle, then kick the object into rocking
+    with one relocation of `kick` rad; the regulator pumps it up from there (its deadbeat feedforward asks for
+    large relocations while the amplitude is small)."""
+
+    rest: float = 1.0  # s
+    kick: float = math.radians(14.0)  # rad
+    max_rocks: int = 12  # zeros allowed to reach 80 % of the commanded amplitude
+
+    def __post_init__(self):
+        _pos("swing_up rest (s)", self.rest, 0.0, 60.0)
+        _pos("swing_up kick (rad)", self.kick, 0.0, math.radians(30))
+        if isinstance(self.max_rocks, bool) or not isinstance(self.max_rocks, int) or self.max_rocks < 1:
+            raise ValueError(f"swing_up max_rocks must be a whole number >= 1, got {self.max_rocks!r}")
+
+
+@dataclass(frozen=True)
+class ControllerConfig:
+    gait: GaitConfig = field(default_factory=GaitConfig)
+    workcell: Workcell = field(default_factory=Workcell)
+    supervisor: SupervisorConfig = field(default_factory=SupervisorConfig)
+    swing_up: SwingUpConfig = field(default_factory=SwingUpConfig)
+    preset: str = "cad_1p04kg"  # the object model (twin.model.geometry preset)
+    damping: float = 0.07  # N m s/rad, the model's damper (the estimator's and the step map's)
+
+    def __post_init__(self):
+        if not (isinstance(self.damping, (int, float)) and math.isfinite(self.damping) and self.damping >= 0):
+            raise ValueError(f"controller damping must be >= 0 N m s/rad, got {self.damping!r}")
+
+
+__all__ = ["ControllerConfig", "SupervisorConfig", "SwingUpConfig", "Workcell"]

@@ -1,0 +1,290 @@
+"""The rock-and-walk gait rule the controller follows and the gait prediction simulates (pure math).
+
+A *step* is one passive swing: the object leaves a turning point (rocking velocity zero) on one side and rocks
+through phi = 0 to the turning point on the other side, while the arm holds the apex A still. At the turning
+point that ends a step, the arm *relocates* A: it turns A about the vertical through the current contact G by the
+relocation angle Delta (the ICRA rule turns it by minus the step's swept angle; docs/sources.md s4), in the sense
+that walks the object forward, with a minimum-jerk profile over `move.duration`, starting `move.timing` seconds
+after the predicted zero (negative: before it).
+
+Amplitude. The *amplitude* of a step is |phi| at the zero that ends it: the instant the relocation is aimed at,
+where the IMU reads the object at rest and the arm is still. (During a relocation the object counter-rolls: the
+rim angle first moves outward, by about 0.6 Delta for a fast move -- docs/sources.md s10 --, so the turning point
+that starts the next swing lies beyond the amplitude of the step that ended; `release` angles are reported
+separately.)
+
+Why the amplitude must be regulated. A relocation that walks forward pumps the rocking (the counter-roll lifts
+the object further from phi = 0 while it is at rest), the damping takes energy out, and for a fixed Delta the
+amplitude settles where the two balance. The step map of the 3D model with a moving apex
+(twin.model.prediction) is close to linear over the useful range,
+
+    A_{k+1} - A* = d (A_k - A*) + g (Delta_k - Delta*)   (A_k: amplitude of step k, Delta_k: the relocation
+                                                            that ends it, Delta*: the one that holds A*)
+
+with d about the free decay per rock and g the pumping per radian of relocation. The regulator inverts it
+(deadbeat feedforward) and adds an integral term on the amplitude error for what the model gets wrong:
+
+    Delta_k = clip(Delta* - d (A_k - A*) / g + k_i sum_j (A* - A_j), delta_min, delta_max).
+
+Steering. Over a pair of steps the sideways motion cancels and the apex foot A' advances along the mean lean
+direction; a turn is added to the relocation that ends each pair (as the planner's `turn_per_pair`), either
+fixed or, towards a goal, proportional to the heading error and capped.
+
+Imports nothing from sim/ (and no pybullet).
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from twin.model.dynamics import ApexTrajectory, ArcMove, LinearMove
+from twin.model.kinematics import ConeKinematics
+
+PATHS = ("arc", "chord")
+STARTS = ("hand", "swing-up")
+KINDS = ("regulated", "paper")
+TRIGGERS = ("predicted", "threshold")
+
+
+def _finite(name: str, v, lo: float | None = None, hi: float | None = None, *, open_lo: bool = False) -> float:
+    if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
+        raise ValueError(f"gait {name} must be a finite number, got {v!r}")
+    v = float(v)
+    if lo is not None and (v < lo or (open_lo and v == lo)):
+        raise ValueError(f"gait {name} must be {'>' if open_lo else '>='} {lo}, got {v!r}")
+    if hi is not None and v > hi:
+        raise ValueError(f"gait {name} must be <= {hi}, got {v!r}")
+    return v
+
+
+@dataclass(frozen=True)
+class MoveConfig:
+    """How the apex is relocated. Seconds and radians."""
+
+    path: str = "arc"  # "arc": about the vertical through the contact; "chord": the straight line to the same end
+    duration: float = 0.4  # s, minimum-jerk move
+    timing: float = 0.0  # s, move start relative to the predicted zero (negative: before it)
+
+    def __post_init__(self):
+        if self.path not in PATHS:
+            raise ValueError(f"gait move path must be one of {PATHS}, got {self.path!r}")
+        _finite("move duration (s)", self.duration, 0.05, 2.0)
+        _finite("move timing (s)", self.timing, -1.0, 1.0)
+
+
+@dataclass(frozen=True)
+class RegulatorConfig:
+    """Amplitude regulation: inversion of the model's step map plus integral action."""
+
+    integral: float = 0.3  # k_i, rad of relocation per rad of accumulated amplitude error
+    delta_min: float = 0.0  # rad
+    delta_max: float = math.radians(20.0)  # rad
+    integral_limit: float = math.radians(6.0)  # |k_i sum e| is capped here (anti-windup), rad of relocation
+
+    def __post_init__(self):
+        _finite("regulator integral", self.integral, 0.0, 5.0)
+        _finite("regulator delta_min (rad)", self.delta_min, 0.0, math.radians(40))
+        _finite("regulator delta_max (rad)", self.delta_max, self.delta_min, math.radians(40))
+        _finite("regulator integral_limit (rad)", self.integral_limit, 0.0, math.radians(40))
+
+
+@dataclass(frozen=True)
+class SteeringConfig:
+    """Heading hold / goal seeking, applied at the relocation ending each pair of steps."""
+
+    gain: float = 0.5  # turn per radian of heading error (goal or heading mode)
+    # rad per pair: a turn tau makes the pair's two relocations differ by tau, which moves the amplitudes of the
+    # following steps by about +-gain_of_the_step_map tau / 2 (0.56 tau at row 1): 3 deg keeps them within 1 deg
+    max_turn: float = math.radians(3.0)
+    goal_tolerance: float = 0.05  # m: stop when A' is this close to the goal (or would overshoot it)
+
+    def __post_init__(self):
+        _finite("steering gain", self.gain, 0.0, 5.0)
+        _finite("steering max_turn (rad)", self.max_turn, 0.0, math.radians(45))
+        _finite("steering goal_tolerance (m)", self.goal_tolerance, 0.0, 1.0, open_lo=True)
+
+
+@dataclass(frozen=True)
+class GaitConfig:
+    """Everything that defines a gait (TOML: twin/presets/gaits/*.toml). SI units and radians."""
+
+    name: str = "default"
+    kind: str = "regulated"  # "regulated" (this project's) or "paper" (the authors' open-loop waypoints)
+    ab: float = 1.35  # m, B to the caged apex along the rod (Table I row 1)
+    hee: float = 1.26  # m, apex height
+    rock: float = math.radians(14.0)  # rad, the commanded amplitude (|phi| at the zero ending each step)
+    steps: int = 40
+    heading: float = 0.0  # rad from world +x: the walking direction (the lean direction G -> A' at the start)
+    turn_per_pair: float = 0.0  # rad, fixed turn at the relocation ending each pair (heading mode)
+    goal: tuple[float, float] | None = None  # world (x, y) of A' to walk to (replaces steps as the end)
+    start: str = "hand"  # "hand" (released from rest at +rock by a person) or "swing-up" (from rest at phi = 0)
+    trigger: str = "predicted"  # "predicted" (model-based zero forecast) or "threshold" (the authors' gyro rule)
+    move: MoveConfig = field(default_factory=MoveConfig)
+    regulator: RegulatorConfig = field(default_factory=RegulatorConfig)
+    steering: SteeringConfig = field(default_factory=SteeringConfig)
+    lookahead_time: float = 0.03  # s, servo_j lookahead while walking (0.03..0.2)
+    servo_gain: float = 1000.0  # servo_j gain while walking (100..2000)
+
+    def __post_init__(self):
+        if self.kind not in KINDS:
+            raise ValueError(f"gait kind must be one of {KINDS}, got {self.kind!r}")
+        if self.start not in STARTS:
+            raise ValueError(f"gait start must be one of {STARTS}, got {self.start!r}")
+        if self.trigger not in TRIGGERS:
+            raise ValueError(f"gait trigger must be one of {TRIGGERS}, got {self.trigger!r}")
+        _finite("ab (m)", self.ab, 0.0, 10.0, open_lo=True)
+        _finite("hee (m)", self.hee, 0.0, self.ab, open_lo=True)
+        if self.hee >= self.ab:
+            raise ValueError(f"gait hee = {self.hee} m must be below ab = {self.ab} m")
+        _finite("rock (rad)", self.rock, 0.0, math.radians(60), open_lo=True)
+        if isinstance(self.steps, bool) or not isinstance(self.steps, int) or not 1 <= self.steps <= 100000:
+            raise ValueError(f"gait steps must be a whole number >= 1, got {self.steps!r}")
+        _finite("heading (rad)", self.heading, -4 * math.pi, 4 * math.pi)
+        _finite("turn_per_pair (rad)", self.turn_per_pair, -math.pi / 4, math.pi / 4)
+        if self.goal is not None:
+            g = tuple(self.goal)
+            if len(g) != 2 or not all(isinstance(v, (int, float)) and math.isfinite(v) for v in g):
+                raise ValueError(f"gait goal must be two finite numbers (x, y) in m, got {self.goal!r}")
+            object.__setattr__(self, "goal", (float(g[0]), float(g[1])))
+        _finite("lookahead_time (s)", self.lookahead_time, 0.03, 0.2)
+        _finite("servo_gain", self.servo_gain, 100.0, 2000.0)
+
+    def with_(self, **changes) -> "GaitConfig":
+        import dataclasses
+
+        return dataclasses.replace(self, **changes)
+
+
+# ---- the relocation -------------------------------------------------------------------------------------------
+def forward_sense(kin: ConeKinematics, phi_end: float, h: float) -> float:
+    """Sign of the relocation angle (about +z) that walks forward after a step ending at rim angle phi_end.
+
+    The ICRA rule turns A about G_end by minus the angle the contact swept about A' during the step. Along a leaf
+    the polar angle of G about A' is monotonic in phi (lean offset plus the heading change, both odd in phi), so
+    a step ending at phi_end swept in the direction sign(d polar/d phi) * sign(phi_end), and the forward
+    relocation turns the other way."""
+    e = 1e-4
+    dpol = kin.polar_angle(e, 0.0, h) - kin.polar_angle(-e, 0.0, h) + kin.heading_change(-e, e, h)
+    s = 1.0 if dpol > 0 else -1.0
+    return -s if phi_end > 0 else s
+
+
+def relocation_move(apex, contact_xy, angle: float, t0: float, move: MoveConfig) -> ApexTrajectory:
+    """The apex trajectory of one relocation: turn `apex` about the vertical through `contact_xy` by `angle`
+    (rad, about +z) over [t0, t0 + duration]; "chord" goes straight to the same end point."""
+    a = tuple(float(v) for v in np.asarray(apex, dtype=float).reshape(3))
+    g = (float(contact_xy[0]), float(contact_xy[1]))
+    arc = ArcMove(a, g, float(angle), float(t0), move.duration)
+    if move.path == "arc":
+        return arc
+    end = arc(t0 + move.duration)[0]
+    return LinearMove(a, tuple(float(v) for v in end), float(t0), move.duration)
+
+
+def rotate_about(p, centre, angle: float) -> np.ndarray:
+    """Point p (x, y[, z]) turned about the vertical through centre (x, y) by angle."""
+    p = np.asarray(p, dtype=float).copy()
+    c, s = math.cos(angle), math.sin(angle)
+    x, y = p[0] - centre[0], p[1] - centre[1]
+    p[0], p[1] = centre[0] + c * x - s * y, centre[1] + s * x + c * y
+    return p
+
+
+# ---- amplitude regulation ---------------------------------------------------------------------------------------
+@dataclass(frozen=True)
+class StepMap:
+    """The one-step map linearised at an operating point (radians):
+
+        A_{k+1} = amplitude + decay (A_k - amplitude) + gain (Delta_k - delta),
+
+    where `delta` is the relocation that holds `amplitude` (twin.model.prediction.fit_step_map)."""
+
+    decay: float
+    gain: float
+    amplitude: float
+    delta: float
+
+    def next_amplitude(self, amplitude_now: float, delta: float) -> float:
+        return self.amplitude + self.decay * (amplitude_now - self.amplitude) + self.gain * (delta - self.delta)
+
+    def fixed_point(self, delta: float) -> float:
+        if self.decay >= 1:
+            return math.inf
+        return self.amplitude + self.gain * (delta - self.delta) / (1.0 - self.decay)
+
+    def delta_for(self, amplitude_now: float, amplitude_next: float) -> float:
+        return self.delta + (amplitude_next - self.amplitude - self.decay * (amplitude_now - self.amplitude)) / self.gain
+
+
+class AmplitudeRegulator:
+    """Chooses each relocation angle from the amplitude measured at the zero that ends the step (see module)."""
+
+    def __init__(self, target: float, step_map: StepMap, config: RegulatorConfig | None = None):
+        self.target = float(target)
+        self.map = step_map
+        self.config = config or RegulatorConfig()
+        self.integral = 0.0  # k_i sum e, rad of relocation
+        self.last_error = 0.0
+
+    def relocation(self, amplitude: float) -> float:
+        """Relocation angle magnitude (rad) for a step that ended at `amplitude` (rad)."""
+        cfg = self.config
+        e = self.target - float(amplitude)
+        self.last_error = e
+        self.integral = max(-cfg.integral_limit, min(cfg.integral_limit, self.integral + cfg.integral * e))
+        delta = self.map.delta_for(amplitude, self.target) + self.integral
+        return max(cfg.delta_min, min(cfg.delta_max, delta))
+
+
+# ---- steering ------------------------------------------------------------------------------------------------
+def wrap(a: float) -> float:
+    return (a + math.pi) % (2 * math.pi) - math.pi
+
+
+def lean_direction(contact, apex) -> float:
+    """Horizontal direction from the contact G to the apex foot A', rad from +x."""
+    return math.atan2(float(apex[1]) - float(contact[1]), float(apex[0]) - float(contact[0]))
+
+
+def mean_direction(a: float, b: float) -> float:
+    return math.atan2(math.sin(a) + math.sin(b), math.cos(a) + math.cos(b))
+
+
+class Steering:
+    """The turn added at the relocation ending each pair. Heading mode: hold `heading` (plus the fixed
+    turn_per_pair, which moves the held heading by that much per pair); goal mode: aim A' at the goal."""
+
+    def __init__(self, gait: GaitConfig):
+        self.gait = gait
+        self.heading = gait.heading
+        self.config = gait.steering
+
+    def turn(self, apex_foot, lean: float | None) -> float:
+        """Turn (rad) for the coming pair-ending relocation, given A' now and the pair's mean lean direction
+        (contact -> A', the circular mean over the pair's two zeros: the leans of a pair lie symmetrically about
+        the direction the pair advances; None: no measurement, the fixed turn only)."""
+        cfg = self.config
+        fixed = self.gait.turn_per_pair if self.gait.goal is None else 0.0
+        if self.gait.goal is None:
+            self.heading += self.gait.turn_per_pair
+            want = self.heading
+        else:
+            d = np.asarray(self.gait.goal, dtype=float) - np.asarray(apex_foot, dtype=float)[:2]
+            want = math.atan2(d[1], d[0])
+        if lean is None:
+            return fixed
+        err = wrap(want - lean)
+        return max(-cfg.max_turn, min(cfg.max_turn, cfg.gain * err + fixed))
+
+    def arrived(self, apex_foot, pair_length: float) -> bool:
+        """Goal mode: A' within tolerance of the goal, or nearer than half a pair (the next pair would overshoot)."""
+        if self.gait.goal is None:
+            return False
+        dist = float(np.linalg.norm(np.asarray(self.gait.goal, dtype=float) - np.asarray(apex_foot, dtype=float)[:2]))
+        return dist <= max(self.config.goal_tolerance, 0.5 * pair_length)
+
+
+__all__ = ["AmplitudeRegulator", "GaitConfig", "MoveConfig", "RegulatorConfig", "Steering", "SteeringConfig",
+           "StepMap", "forward_sense", "lean_direction", "mean_direction", "relocation_move", "rotate_about", "wrap"]
