@@ -21,6 +21,8 @@ from twin.sim.imu import SimImuConfig
 AB, HEE = 1.35, 1.26
 MOUNT = MountConfig.from_rpy(0.1, -0.05, 1.5)
 IDEAL_EST = dict(sample_delay=0.0, sample_age_sd=0.0, tilt_error_sd=0.0)
+# the first version's filter besides IDEAL_EST: fixed model, no fusion replica, free theta, no rate-proportional gyro noise
+FIRST_MODEL = dict(adapt=False, fusion_model="markov", tilt_anchor_tau=0.0, gyro_scale_sd=0.0)
 
 
 @pytest.fixture(scope="module")
@@ -65,19 +67,19 @@ def test_gyro_model_is_body_angular_velocity_not_euler_rates(model):
     """hx's gyro = R_bs^T R_wb^T angular_velocity_world(...) for arbitrary rates (the authors' bug excluded)."""
     est = RockingEstimator(EstimatorConfig(**IDEAL_EST), MOUNT, model=model)
     rng = np.random.default_rng(1)
-    S = np.zeros((6, 8))
+    S = np.zeros((6, est.nx))  # the states after the 8 of the kinematics: fusion gain, ln k, c (see RockingEstimator)
     S[:, 0] = rng.uniform(-0.4, 0.4, 6)
     S[:, 1] = rng.uniform(-1, 1, 6)
     S[:, 2] = rng.uniform(0.2, 0.6, 6)
     S[:, 3] = rng.uniform(-0.3, 0.3, 6)
     S[:, 4] = rng.uniform(-0.3, 0.3, 6)
-    S[:, 5:] = rng.uniform(-0.02, 0.02, (6, 3))
+    S[:, 5:8] = rng.uniform(-0.02, 0.02, (6, 3))
     h = est._hx(S)
     for row, z in zip(S, h):
         psi = rng.uniform(-3, 3)
         r = body_rotation(psi, row[2], row[0])
         w = angular_velocity_world(psi, row[2], row[0], row[4], row[3], row[1])
-        expect = MOUNT.matrix.T @ (r.T @ w) + row[5:]
+        expect = MOUNT.matrix.T @ (r.T @ w) + row[5:8]
         assert np.allclose(z[2:], expect, atol=1e-12)
         assert z[0] == row[2] and z[1] == row[0]
 
@@ -228,7 +230,9 @@ def test_cli_estimate_streams_json_lines(model, tmp_path, capsys):
     port, th = _serve_lines(lines, pace=0.02)
     log = tmp_path / "est.jsonl"
     mount = tmp_path / "mount.toml"
-    mount.write_text(MOUNT.to_toml())
+    # with the gyro's zero-rate offset a rest calibration gives (rockwalk calibrate-mount writes it): the adaptive
+    # estimator's start-up without it is slower (0.35-0.45 deg rms over this window, against 0.1 with it)
+    mount.write_text(dataclasses.replace(MOUNT, gyro_bias=run.imu_bias).to_toml())
     rc = main(["estimate", "--imu", f"socket://127.0.0.1:{port}", "--mount", str(mount), "--jsonl", str(log),
                "--duration", "1.5", "--quiet"])
     th.join(timeout=5)
@@ -277,11 +281,12 @@ def test_realistic_imu_the_tilt_error_states_and_delay_are_what_make_it_track(mo
     assert real_run.state_delay == pytest.approx(0.005 + math.sqrt(2) / (2 * math.pi * 32.0))
     full = RockingEstimator(EstimatorConfig(), MOUNT, model=model)
     out = _track(full, real_run.samples)
-    assert full.nx == 10 and all(e.t_state == pytest.approx(e.t_device - 0.012) for e in out)
+    # 8 kinematic states + the 2 tilt-error states + the fusion replica's gain + the stiffness and damping
+    assert full.ie == 8 and full.nx == 13 and all(e.t_state == pytest.approx(e.t_device - 0.012) for e in out)
     # measured 0.10-0.15 deg: the fused quaternion's dynamic tilt error (~2 deg) is estimated, not removed
     assert _rms_at_state(out, real_run) < 0.3
     # the fusion error is time-correlated: treated as white (the first version's filter) it is 1 deg rms
-    naive = RockingEstimator(EstimatorConfig(**IDEAL_EST), MOUNT, model=model)
+    naive = RockingEstimator(EstimatorConfig(**IDEAL_EST, **FIRST_MODEL), MOUNT, model=model)
     assert _rms_at_state(_track(naive, real_run.samples), real_run) > 0.6
     # the gyro bias is still found (the drifting part is small), the scale error is not modelled
     assert np.all(np.abs(np.array(out[-1].gyro_bias) - real_run.imu_bias) < math.radians(0.1))
@@ -291,6 +296,7 @@ def test_age_noise_grows_with_rate_and_acceleration(model):
     est = RockingEstimator(EstimatorConfig(), MOUNT, model=model)
     x = np.zeros(est.nx)
     x[0], x[1], x[2] = 0.0, 1.0, 0.4
+    x[est.ik], x[est.ic] = 0.0, est.config.damping  # ln k = 0: the model's stiffness
     r_fast = est._age_noise(x)
     assert r_fast[1, 1] == pytest.approx((0.01 / math.sqrt(12)) ** 2)  # phi_dot 1 rad/s x age sd
     x[0], x[1] = 0.3, 0.0  # turning point: no rate, largest acceleration

@@ -58,7 +58,11 @@ def test_predictor_beats_tuned_threshold_trigger(sustained):
                             bias_of=lambda r: r.imu_bias, min_amplitude=MIN_AMP)
     tevs = run_threshold(eval_run.samples, ThresholdConfig(threshold=thr, arm=ARM, bias=eval_run.imu_bias))
     t_st = timing_stats(tevs, eval_run.zero_times, eval_run.zero_amplitudes, MIN_AMP)
-    est = RockingEstimator(EstimatorConfig(damping=0.0, **IDEAL_EST), MOUNT)
+    # the fixed model (the right one here) and no rate-proportional gyro noise (an ideal gyro has no scale error):
+    # the lead check below is within one sample interval, i.e. no forecast may move earlier by more than the
+    # slack between samples; the adaptive model's and the scale-noise model's forecasts jitter by 2-3 ms (their
+    # timing is checked in test_adaptive.py)
+    est = RockingEstimator(EstimatorConfig(damping=0.0, adapt=False, gyro_scale_sd=0.0, **IDEAL_EST), MOUNT)
     zv = ZeroVelocityConfig(lead=0.05, latency=0.015)
     pred = ZeroVelocityPredictor.for_estimator(est, zv)
     _, evs = run_predictor(eval_run, est, pred)

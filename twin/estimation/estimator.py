@@ -46,7 +46,7 @@ import numpy as np
 from filterpy.kalman import MerweScaledSigmaPoints, UnscentedKalmanFilter
 from scipy.linalg.lapack import dposv, dpotrf
 
-from twin.config import load_toml
+from twin.config import finite_tuple, load_toml
 from twin.model.dynamics import RockingModel
 from twin.model.geometry import load_preset
 from twin.robot.interfaces import ImuSample
@@ -74,12 +74,45 @@ class EstimatorConfig:
     tilt_error_sd: float = math.radians(2.0)  # rad, sd of a Gauss-Markov error of (theta_m, phi_m): the fused
     #                              quaternion's tilt error (accel mistaken for tilt, offsets); 0: off (8 states)
     tilt_error_tau: float = 1.0  # s, its correlation time (~ the fusion's accel correction time constant)
+    fusion_model: str = "replica"  # "replica": the estimator re-runs the fusion's accelerometer correction on the
+    #                              fused quaternion and the accelerometer of each sample (a first-order pull of the
+    #                              fused 'up' towards the measured specific force with time constant `fusion_tau`)
+    #                              to know the tilt error the sensor point's linear acceleration -- the rocking's,
+    #                              the apex's -- has put into the fused quaternion, and takes it out; the
+    #                              Gauss-Markov pair (tilt_error_sd) then models what remains. "markov": the
+    #                              Gauss-Markov pair alone (the first model)
+    fusion_tau: float = 1.0  # s, the fusion's accelerometer-correction time constant the replica assumes
+    fusion_gain_sd0: float = 0.5  # prior sd of the replica's gain g (fused error = g x the replica's; prior 1: the
+    #                              fusion as modelled; 0: an exact quaternion); estimated online (a state)
+    fusion_gain_walk: float = 0.01  # 1/sqrt(s), random walk of g
+    fusion_leak: float = 10.0  # s, the replica forgets its error with this time constant (its slow part -- the
+    #                              accelerometer's offset -- stays with the Gauss-Markov pair and the mount)
+    adapt: bool = True  # estimate the rocking stiffness scale and the damping online (False: the fixed model)
+    stiffness_sd0: float = 0.2  # prior sd of ln k, k the stiffness scale (1 = the model's; period ~ T_model / sqrt(k))
+    stiffness_walk: float = 0.002  # 1/sqrt(s), random walk of ln k
+    damping_sd0: float = 0.05  # N m s/rad, prior sd of the damping (prior mean: `damping`)
+    damping_walk: float = 0.0005  # N m s/rad/sqrt(s), random walk of the damping
+    stiffness_bounds: tuple[float, float] = (0.5, 2.0)  # k is kept inside (a period within 0.71-1.41 x the model's)
     gyro_noise: float = math.radians(0.11)  # rad/s, sd per axis (0.1 deg/s rms + 1/16 deg/s quantisation)
+    gyro_scale_sd: float = 0.02  # relative: gyro sd per axis that grows with the rate, gyro_scale_sd x |omega| (the
+    #                              datasheet's +-1 % scale-factor tolerance and the mount calibration's error tilt
+    #                              the measured axis by that much; not modelled, the filter would take them for tilt)
     accel_noise: float = 0.05  # rad/s^2/sqrt(Hz): white phi_ddot model error (continuous spectral density sqrt)
     tilt_noise: float = math.radians(0.2)  # rad/sqrt(s): random walk of theta off the rolling coupling
+    tilt_anchor_tau: float = 10.0  # s: theta relaxes towards the closed-form tilt(phi, hee) with this time constant
+    #                              (the rim on the floor, the apex held at hee: theta is a function of phi); 0: theta
+    #                              is a free random walk of tilt_noise instead (the first model)
+    tilt_dev_sd: float = math.radians(0.5)  # rad, stationary sd of theta - tilt(phi, hee) with the anchor (the cage's
+    #                              play: the caged point's height is known to a few mm, 1 mm ~ 0.12 deg)
     rate_dev_sd: float = 0.002  # rad/s, steady-state sd of the theta_dot / psi_dot deviations (apex held)
     rate_dev_sd_moving: float = 0.5  # rad/s, the psi_dot deviation while the arm moves the apex (apex_moving())
     accel_noise_moving: float = 1.0  # rad/s^2/sqrt(Hz): phi_ddot model error while the apex moves (the counter-roll)
+    move_settle: float = 0.1  # s of device time the moving mode outlasts apex_moving(False) (see apex_moving)
+    learn_start: float = 0.0  # s of device time after the filter (re)starts before the stiffness and damping are learnt
+    #                              (the state converges first: gyro biases, fused-tilt errors)
+    learn_settle: float = 0.3  # s of device time after the moving mode before the stiffness and damping are learnt
+    #                              again (the state is still settling from the move's unmodelled counter-roll)
+    gyro_noise_moving: float = math.radians(1.0)  # rad/s, gyro sd per axis while the apex moves (the cage's knocks)
     angle_noise_moving: float = math.radians(2.0)  # rad, phi_m / theta_m sd while the apex accelerates (the
     #                              fusion takes the apex's acceleration for tilt: 3 deg seen on a 0.4 s, 10 cm move)
     rate_dev_tau: float = 0.3  # s, their correlation time
@@ -98,6 +131,7 @@ class EstimatorConfig:
 
     def __post_init__(self):
         for name in ("ab", "hee", "angle_noise", "gyro_noise", "accel_noise", "rate_dev_tau", "bias_sd0", "tilt_error_tau",
+                     "fusion_tau", "fusion_leak",
                      "gate_angles", "gate_gyro", "max_gap", "max_substep", "table_step", "table_range",
                      "sigma_alpha"):
             v = getattr(self, name)
@@ -105,7 +139,10 @@ class EstimatorConfig:
                 raise ValueError(f"estimator {name} must be a positive number, got {v!r}")
         for name in ("damping", "tilt_noise", "rate_dev_sd", "rate_dev_sd_moving", "accel_noise_moving",
                      "angle_noise_moving", "bias_walk", "sigma_beta",
-                     "sample_delay", "sample_age_sd", "tilt_error_sd"):
+                     "sample_delay", "sample_age_sd", "tilt_error_sd", "stiffness_sd0", "tilt_anchor_tau", "tilt_dev_sd",
+                     "move_settle", "gyro_noise_moving", "learn_settle",
+                     "fusion_gain_sd0", "fusion_gain_walk", "gyro_scale_sd", "learn_start",
+                     "stiffness_walk", "damping_sd0", "damping_walk"):
             v = getattr(self, name)
             if not (isinstance(v, (int, float)) and math.isfinite(v) and v >= 0):
                 raise ValueError(f"estimator {name} must be a non-negative number, got {v!r}")
@@ -113,6 +150,14 @@ class EstimatorConfig:
             raise ValueError(f"estimator max_rejects must be a positive integer, got {self.max_rejects!r}")
         if self.hee >= self.ab:
             raise ValueError(f"estimator hee = {self.hee} m must be below ab = {self.ab} m")
+        if self.fusion_model not in ("replica", "markov"):
+            raise ValueError(f"estimator fusion_model must be 'replica' or 'markov', got {self.fusion_model!r}")
+        if not isinstance(self.adapt, bool):
+            raise ValueError(f"estimator adapt must be true or false, got {self.adapt!r}")
+        lo, hi = finite_tuple(self.stiffness_bounds, 2, "estimator stiffness_bounds")
+        if not (0 < lo < 1 < hi):
+            raise ValueError(f"estimator stiffness_bounds must satisfy 0 < low < 1 < high, got {self.stiffness_bounds!r}")
+        object.__setattr__(self, "stiffness_bounds", (lo, hi))
 
 
 def load_estimator_config(path: str | Path) -> EstimatorConfig:
@@ -127,9 +172,12 @@ def load_estimator_config(path: str | Path) -> EstimatorConfig:
 class ReducedTable:
     """phi_ddot(phi, phi_dot) of RockingModel's reduced fixed-apex form at one apex height, tabulated.
 
-    phi_ddot = -(a(phi) phi_dot^2 + b(phi) + damping * e(phi) phi_dot) with a = M'/(2M), b = V'/M, e = kd/M,
-    linear interpolation on a uniform phi grid (clamped outside it). Also V(phi) and M(phi) for energies.
-    """
+    phi_ddot = -(a(phi) phi_dot^2 + k b(phi) + c e(phi) phi_dot) with a = M'/(2M), b = V'/M, e = kd/M, linear
+    interpolation on a uniform phi grid (clamped outside it); k (stiffness scale) and c (damping) default to 1 and
+    the table's `damping`. Also V(phi) and M(phi) for energies.
+
+    The stiffness scale k multiplies the potential term only: k = 1/r^2 is the model's conservative dynamics with
+    time stretched by r (phi(t) -> phi(t / r) leaves a phi_dot^2 invariant), so the period scales as 1/sqrt(k)."""
 
     def __init__(self, model: RockingModel, h: float, step: float = 5e-4, span: float = math.radians(60.0),
                  damping: float | None = None):
@@ -148,19 +196,24 @@ class ReducedTable:
         self.h = h
         self._al, self._bl, self._el = self.a.tolist(), self.b.tolist(), self.e.tolist()
         self._n = len(self.grid)
-        coef = np.vstack([self.a, self.b, self.damping * self.e])
+        coef = np.vstack([self.a, self.b, self.e])
         self._c0 = coef[:, :-1].copy()  # value at the left node of each cell
         self._c1 = np.diff(coef, axis=1)  # slope per cell
 
-    def accel(self, phi: np.ndarray, w: np.ndarray) -> np.ndarray:
-        """phi_ddot for arrays (linear interpolation, clamped at the table's ends)."""
+    def terms(self, phi: np.ndarray):
+        """(a, b, e) at the angles phi (arrays; linear interpolation, clamped at the table's ends)."""
         x = np.clip((phi - self.phi0) * (1.0 / self.step), 0.0, self._n - 1.000001)
         i = x.astype(np.intp)
         f = x - i
-        a, b, e = self._c0[:, i] + f * self._c1[:, i]
-        return -((a * w + e) * w + b)
+        return self._c0[:, i] + f * self._c1[:, i]
 
-    def accel_scalar(self, phi: float, w: float) -> float:
+    def accel(self, phi: np.ndarray, w: np.ndarray, stiffness=1.0, damping=None) -> np.ndarray:
+        """phi_ddot for arrays (stiffness scale and damping: scalars or arrays like phi; damping None: the table's)."""
+        a, b, e = self.terms(phi)
+        c = self.damping if damping is None else damping
+        return -((a * w + c * e) * w + stiffness * b)
+
+    def accel_scalar(self, phi: float, w: float, stiffness: float = 1.0, damping: float | None = None) -> float:
         x = (phi - self.phi0) / self.step
         i = int(x)
         if i < 0:
@@ -173,7 +226,8 @@ class ReducedTable:
         a = al[i] + f * (al[i + 1] - al[i])
         b = bl[i] + f * (bl[i + 1] - bl[i])
         e = el[i] + f * (el[i + 1] - el[i])
-        return -(a * w * w + b + self.damping * e * w)
+        c = self.damping if damping is None else damping
+        return -(a * w * w + stiffness * b + c * e * w)
 
     def energy(self, phi: float, w: float) -> float:
         return 0.5 * float(np.interp(phi, self.grid, self.m)) * w * w + float(np.interp(phi, self.grid, self.v))
@@ -223,6 +277,12 @@ class RockingEstimate:
     used_gyro: bool
     reset: bool = False
     t_state: float | None = None  # device-clock instant the state describes: t_device - sample_delay (None: t_device)
+    stiffness: float = 1.0  # stiffness scale k the filter uses (1: the model's; adapted online unless fixed)
+    damping: float | None = None  # N m s/rad, the damping it uses (None: the table's)
+    stiffness_sd: float = 0.0
+    damping_sd: float = 0.0
+    period: float | None = None  # s, the linearised period of the rocking the filter now believes in
+    fusion_error: tuple[float, float] = (0.0, 0.0)  # rad, the fused quaternion's estimated (theta, phi) error
 
     def to_dict(self) -> dict:
         return {
@@ -231,6 +291,8 @@ class RockingEstimate:
             "gyro_bias": list(self.gyro_bias), "phi_sd": self.phi_sd, "phi_dot_sd": self.phi_dot_sd,
             "used_angles": self.used_angles, "used_gyro": self.used_gyro, "reset": self.reset,
             "t_state": self.t_device if self.t_state is None else self.t_state,
+            "stiffness": self.stiffness, "stiffness_sd": self.stiffness_sd, "damping": self.damping,
+            "damping_sd": self.damping_sd, "period": self.period, "fusion_error": list(self.fusion_error),
         }
 
 
@@ -244,6 +306,7 @@ class EstimatorStats:
     invalid: int = 0  # non-finite fields or a zero quaternion
     non_monotonic: int = 0  # t_device not after the previous sample
     resets: int = 0  # re-initialisations (first sample not counted)
+    no_accel: int = 0  # samples whose accelerometer the fusion replica could not use (|f| far from g)
 
 
 def _nis2(S, y) -> float:
@@ -257,8 +320,15 @@ def wrap(a):
     return (a + np.pi) % (2 * np.pi) - np.pi
 
 
+GRAVITY = 9.81  # m/s^2: the specific force's magnitude at rest (checked loosely: |f| within 50 % of it)
+
+
 class RockingEstimator:
-    """Feeds on twin.robot.interfaces.ImuSample; `update(sample)` returns a RockingEstimate (or None if skipped)."""
+    """Feeds on twin.robot.interfaces.ImuSample; `update(sample)` returns a RockingEstimate (or None if skipped).
+
+    State layout: x[0:8] = phi, phi_dot, theta, theta_dot, psi_dot, gyro bias (3); then, if tilt_error_sd > 0, the
+    fused quaternion's tilt error (2; `ie`); then, if config.adapt, the stiffness scale k and the damping c
+    (`ik`, `ic`)."""
 
     def __init__(self, config: EstimatorConfig | None = None, mount: MountConfig | None = None,
                  model: RockingModel | None = None):
@@ -270,9 +340,22 @@ class RockingEstimator:
         kin = model.kin
         self.R, self.d, self.H = kin.R, kin.d, kin.H
         self.table = ReducedTable(model, cfg.hee, cfg.table_step, cfg.table_range, damping=cfg.damping)
+        self.model_period = model.linearised_period(cfg.hee)
         self.r_bs = self.mount.matrix
         self._rb = [float(v) for v in self.r_bs.ravel()]
-        self.nx = NX + (2 if cfg.tilt_error_sd > 0 else 0)  # + (e_theta, e_phi) of the fused tilt
+        n = NX
+        self.ie = None  # index of the tilt-error pair
+        if cfg.tilt_error_sd > 0:
+            self.ie, n = n, n + 2
+        self.replica = cfg.fusion_model == "replica"
+        self.ig = None  # index of the replica's gain
+        if self.replica:
+            self.ig, n = n, n + 1
+        self.ik = self.ic = None  # indices of the log stiffness scale ln k and the damping
+        self._log_bounds = tuple(math.log(b) for b in cfg.stiffness_bounds)
+        if cfg.adapt:
+            self.ik, self.ic, n = n, n + 1, n + 2
+        self.nx = n
         pts = _BatchSigmaPoints(self.nx, cfg.sigma_alpha, cfg.sigma_beta, cfg.sigma_kappa)
         self.ukf = _BatchUKF(self.nx, NZ, 0.01, None, None, pts)
         self.ukf.fx_batch = self._fx
@@ -282,10 +365,21 @@ class RockingEstimator:
         self._seq: int | None = None
         self._rejects = 0
         self.last_nis = (0.0, 0.0)
-        self._moving = False
+        self._moving = False  # the moving mode (the controller's flag, extended by move_settle)
+        self._apex_flag = False
+        self._settle_until: float | None = None
+        self._learn_from: float | None = None  # device time from which the parameters are learnt again
+        self._prior_pending = False  # the parameters' prior variance is still to be opened (at learn_start)
         self._held = False
         self.last_z: np.ndarray | None = None  # the last sample's measurement [theta_m, phi_m, gyro x y z]
+        self._rho = [0.0, 0.0]  # the replica's fusion error: rotation vector (x, y) in the fusion's world frame, rad
+        self._rep_c: tuple[float, float] | None = None  # its last correction rate (world x, y), rad/s
+        self._rep_t: float | None = None
+        self._rep_err = (0.0, 0.0)  # this sample's replica error of (theta_m, phi_m), rad
+        self._gain: tuple[float, float] | None = None  # learnt (g, var g), kept across resets
+        self._params: tuple[np.ndarray, np.ndarray] | None = None  # learned (x, P) of (k, c), kept across resets
 
+    # -- the arm's and the hand's part -----------------------------------------------------------------------
     def apex_moving(self, moving: bool) -> None:
         """Tell the filter the arm is moving the apex horizontally (True) or holding it (False).
 
@@ -293,23 +387,65 @@ class RockingEstimator:
         (the rim on the floor, the apex h above it: theta = tilt(phi, h), whatever the apex's horizontal motion)
         and the theta_dot coupling holds; what no longer holds is the heading rate (the object yaws with the
         move: the psi_dot deviation gets `rate_dev_sd_moving`, its covariance opened up once) and the free
-        rocking dynamics (the counter-roll: phi_ddot gets `accel_noise_moving`); the fused angles carry the
-        apex's acceleration (their noise becomes `angle_noise_moving`); the gyro is not gated."""
+        rocking dynamics (the counter-roll: phi_ddot gets `accel_noise_moving`; the stiffness and damping are not
+        learnt meanwhile); the fused angles carry the apex's acceleration (with fusion_model "replica" the
+        estimator takes that error out through the accelerometer; with "markov" their noise becomes
+        `angle_noise_moving`); the gyro is not gated.
+
+        The mode ends `move_settle` s of device time after the sample seen last before apex_moving(False): the
+        samples still in the pipeline describe states up to sample_delay + transport older than their arrival,
+        and the move's last deceleration reaches the rocking through the servo lag."""
         moving = bool(moving)
+        self._apex_flag = moving
+        if moving:
+            self._settle_until = None
+            self._set_mode(True)
+        elif self._moving and self._settle_until is None:
+            if self._t is None or self.config.move_settle <= 0:
+                self._set_mode(False)
+            else:
+                self._settle_until = self._t + self.config.move_settle
+
+    def _set_mode(self, moving: bool) -> None:
         cfg = self.config
         if moving and not self._moving and self._t is not None:
             self.ukf.P[4, 4] += cfg.rate_dev_sd_moving ** 2
         if moving != self._moving:
-            ang = cfg.angle_noise_moving if moving else cfg.angle_noise
-            self._Rm = np.diag([ang ** 2] * 2 + [cfg.gyro_noise ** 2] * 3)
+            ang = cfg.angle_noise_moving if (moving and not self.replica) else cfg.angle_noise
+            gyr = cfg.gyro_noise_moving if moving else cfg.gyro_noise
+            self._Rm = np.diag([ang ** 2] * 2 + [gyr ** 2] * 3)
+        if self._moving and not moving:
+            self._learn_from = (self._t if self._t is not None else -math.inf) + cfg.learn_settle
         self._moving = moving
+        if not moving:
+            self._settle_until = None
 
     def held(self, held: bool) -> None:
         """Tell the filter something other than the rim and the apex holds the object (a hand before the
         release: True) or not (False). While held, the rocking dynamics is switched off in the process model
         (phi_ddot = 0, the accel_noise random walk only): otherwise gravity's pull in the model argues with a
-        rest the sensor sees, and the filter drags phi towards 0 and pushes the difference into the gyro biases."""
+        rest the sensor sees, and the filter drags phi towards 0 and pushes the difference into the gyro biases.
+        The stiffness and damping are not learnt while held."""
         self._held = bool(held)
+
+    @property
+    def learning(self) -> bool:
+        """True when the stiffness and damping are being adapted (adapt on, the apex held still, no hand)."""
+        return (self.ik is not None and not self._moving and not self._held
+                and (self._learn_from is None or (self._t is not None and self._t >= self._learn_from)))
+
+    @property
+    def stiffness(self) -> float:
+        return math.exp(float(self.ukf.x[self.ik])) if self.ik is not None and self._t is not None else 1.0
+
+    @property
+    def damping(self) -> float:
+        return float(self.ukf.x[self.ic]) if self.ic is not None and self._t is not None else self.config.damping
+
+    @property
+    def period(self) -> float:
+        """Linearised period (s) of the model with the current stiffness scale (T_model / sqrt(k))."""
+        return self.model_period / math.sqrt(self.stiffness)
 
     # -- models (vectorised over sigma points, rows of S) ----------------------------------------------------
     def _coupling(self, phi, th):
@@ -320,6 +456,11 @@ class RockingEstimator:
         u = np.maximum(H * sth - c * cth, 1e-3)
         h = H * cth + c * sth
         return d * sph * sth / u, h * sth / u - cth
+
+    def _tilt(self, phi):
+        """theta = tilt(phi, hee) of twin.model.kinematics, vectorised (the rim on the floor, the apex at hee)."""
+        c = self.R - self.d * np.cos(phi)
+        return np.arctan2(c, self.H) + np.arccos(self.config.hee / np.hypot(self.H, c))
 
     def _fx(self, S, dt):
         cfg = self.config
@@ -333,21 +474,29 @@ class RockingEstimator:
         decay = math.exp(-hs / cfg.rate_dev_tau)
         tab = self.table
         held = self._held
+        if self.ik is not None:
+            k = np.exp(np.clip(S[:, self.ik], *self._log_bounds))
+            c = S[:, self.ic]
+        else:
+            k, c = 1.0, None
+        anchor = 1.0 - math.exp(-hs / cfg.tilt_anchor_tau) if cfg.tilt_anchor_tau > 0 else 0.0
         for _ in range(n):
             # (phi, phi_dot): explicit midpoint rule; theta: Heun's rule on the rolling coupling
-            a1 = 0.0 if held else tab.accel(phi, w)
+            a1 = 0.0 if held else tab.accel(phi, w, k, c)
             wm = w + 0.5 * hs * a1
-            a2 = 0.0 if held else tab.accel(phi + 0.5 * hs * w, wm)
+            a2 = 0.0 if held else tab.accel(phi + 0.5 * hs * w, wm, k, c)
             thd0 = kth * w + eth
             phi = phi + hs * wm
             w = w + hs * a2
             eth1 = eth * decay
             kth, kps = self._coupling(phi, th + hs * thd0)
             th = th + 0.5 * hs * (thd0 + kth * w + eth1)
+            if anchor:
+                th = th - anchor * (th - self._tilt(phi))
             eth = eth1
             eps = eps * decay
-        if self.nx > NX:
-            S[:, NX:] *= math.exp(-dt / cfg.tilt_error_tau)
+        if self.ie is not None:
+            S[:, self.ie:self.ie + 2] *= math.exp(-dt / cfg.tilt_error_tau)
         S[:, 0], S[:, 1], S[:, 2] = phi, w, th
         S[:, 3] = kth * w + eth
         S[:, 4] = kps * w + eps
@@ -365,9 +514,12 @@ class RockingEstimator:
         out = np.empty((len(S), NZ))
         out[:, 0] = th
         out[:, 1] = phi
-        if self.nx > NX:
-            out[:, 0] += S[:, NX]
-            out[:, 1] += S[:, NX + 1]
+        if self.ie is not None:
+            out[:, 0] += S[:, self.ie]
+            out[:, 1] += S[:, self.ie + 1]
+        if self.ig is not None:  # the replica's error of this sample, times the gain g
+            out[:, 0] += S[:, self.ig] * self._rep_err[0]
+            out[:, 1] += S[:, self.ig] * self._rep_err[1]
         out[:, 2:] = wb @ self.r_bs + S[:, 5:8]
         return out
 
@@ -378,13 +530,22 @@ class RockingEstimator:
         q[0, 0] = qa * dt ** 3 / 3
         q[0, 1] = q[1, 0] = qa * dt ** 2 / 2
         q[1, 1] = qa * dt
-        q[2, 2] = cfg.tilt_noise ** 2 * dt
+        if cfg.tilt_anchor_tau > 0:
+            q[2, 2] = cfg.tilt_dev_sd ** 2 * (1 - math.exp(-2 * dt / cfg.tilt_anchor_tau))
+        else:
+            q[2, 2] = cfg.tilt_noise ** 2 * dt
         f = 1 - math.exp(-2 * dt / cfg.rate_dev_tau)
         q[3, 3] = cfg.rate_dev_sd ** 2 * f
         q[4, 4] = (cfg.rate_dev_sd_moving if self._moving else cfg.rate_dev_sd) ** 2 * f
         q[5, 5] = q[6, 6] = q[7, 7] = cfg.bias_walk ** 2 * dt
-        if self.nx > NX:
-            q[NX, NX] = q[NX + 1, NX + 1] = cfg.tilt_error_sd ** 2 * (1 - math.exp(-2 * dt / cfg.tilt_error_tau))
+        if self.ie is not None:
+            q[self.ie, self.ie] = q[self.ie + 1, self.ie + 1] = (cfg.tilt_error_sd ** 2
+                                                                 * (1 - math.exp(-2 * dt / cfg.tilt_error_tau)))
+        if self.ig is not None:
+            q[self.ig, self.ig] = cfg.fusion_gain_walk ** 2 * dt
+        if self.learning:
+            q[self.ik, self.ik] = cfg.stiffness_walk ** 2 * dt
+            q[self.ic, self.ic] = cfg.damping_walk ** 2 * dt
         return q
 
     def _age_noise(self, x) -> np.ndarray:
@@ -396,7 +557,10 @@ class RockingEstimator:
         kth, kps = (float(v[0]) for v in self._coupling(np.array([phi]), np.array([th])))
         sth, cth, sph, cph = math.sin(th), math.cos(th), math.sin(phi), math.cos(phi)
         col = self.r_bs.T @ np.array([-kps * sth * cph + kth * sph, kps * sth * sph + kth * cph, kps * cth + 1.0])
-        acc = self.table.accel_scalar(phi, w)
+        if self.ik is not None:
+            acc = self.table.accel_scalar(phi, w, math.exp(float(x[self.ik])), float(x[self.ic]))
+        else:
+            acc = self.table.accel_scalar(phi, w)
         out = np.zeros((NZ, NZ))
         out[0, 0] = sa2 * float(x[3]) ** 2
         out[1, 1] = sa2 * w * w
@@ -419,31 +583,124 @@ class RockingEstimator:
         bz = r[6] * ux + r[7] * uy + r[8] * uz
         return np.array([math.atan2(math.hypot(bx, by), bz), math.atan2(by, -bx), gx, gy, gz])
 
+    def _angles(self, ux: float, uy: float, uz: float) -> tuple[float, float]:
+        """(theta_m, phi_m) of an 'up' direction in the sensor frame, through the mount."""
+        r = self._rb
+        bx = r[0] * ux + r[1] * uy + r[2] * uz
+        by = r[3] * ux + r[4] * uy + r[5] * uz
+        bz = r[6] * ux + r[7] * uy + r[8] * uz
+        return math.atan2(math.hypot(bx, by), bz), math.atan2(by, -bx)
+
+    def _replica(self, sample: ImuSample, t: float, z: np.ndarray) -> np.ndarray:
+        """The fusion replica: z with the angles corrected for the fused quaternion's accelerometer-driven tilt error.
+
+        The fusion (as twin.sim.imu models the BNO055's) turns its orientation R_wf by a correction rate
+        c = (f_hat x u_f) / tau (sensor frame: f_hat the measured specific force's direction, u_f its own 'up'), on
+        top of the gyro. Written as an error rotation on the world side, R_wf = E R_ws, that is E' = [R_wf c]x E:
+        the error's rotation vector rho grows by R_wf c dt, all from the sample (quaternion and accelerometer),
+        not from the filter's state. The true 'up' is R_wf^T E z ~ R_wf^T (z + rho x z). rho is integrated by the
+        trapezoid rule over t_device and leaks with `fusion_leak` (its slow part -- the accelerometer's offset,
+        the fusion's start -- belongs to the mount and the Gauss-Markov pair)."""
+        cfg = self.config
+        qw, qx, qy, qz = (float(v) for v in sample.quat)
+        n = math.sqrt(qw * qw + qx * qx + qy * qy + qz * qz)
+        qw, qx, qy, qz = qw / n, qx / n, qy / n, qz / n
+        r00, r01, r02 = 1 - 2 * (qy * qy + qz * qz), 2 * (qx * qy - qw * qz), 2 * (qx * qz + qw * qy)
+        r10, r11, r12 = 2 * (qx * qy + qw * qz), 1 - 2 * (qx * qx + qz * qz), 2 * (qy * qz - qw * qx)
+        r20, r21, r22 = 2 * (qx * qz - qw * qy), 2 * (qy * qz + qw * qx), 1 - 2 * (qx * qx + qy * qy)
+        c = None
+        try:
+            ax, ay, az = (float(v) for v in sample.accel)
+            na = math.sqrt(ax * ax + ay * ay + az * az)
+        except (TypeError, ValueError):
+            na = math.nan
+        if math.isfinite(na) and 0.5 * GRAVITY < na < 1.5 * GRAVITY:
+            k = 1.0 / (cfg.fusion_tau * na)
+            fx, fy, fz = ax * k, ay * k, az * k
+            cx, cy, cz = fy * r22 - fz * r21, fz * r20 - fx * r22, fx * r21 - fy * r20  # (f_hat x u) / tau
+            c = (r00 * cx + r01 * cy + r02 * cz, r10 * cx + r11 * cy + r12 * cz)  # world x, y
+        else:
+            self.stats.no_accel += 1
+        if self._rep_t is not None and 0.0 < t - self._rep_t <= cfg.max_gap:
+            dt = t - self._rep_t
+            c0 = self._rep_c if self._rep_c is not None else c
+            c1 = c if c is not None else c0
+            lk = math.exp(-dt / cfg.fusion_leak)
+            if c0 is not None:
+                self._rho = [lk * (self._rho[0] + 0.5 * dt * (c0[0] + c1[0])),
+                             lk * (self._rho[1] + 0.5 * dt * (c0[1] + c1[1]))]
+        if self._rep_t is None or t > self._rep_t:
+            self._rep_t, self._rep_c = t, c
+        px, py = self._rho
+        ux, uy, uz = r00 * py - r10 * px + r20, r01 * py - r11 * px + r21, r02 * py - r12 * px + r22
+        out = z.copy()
+        out[0], out[1] = self._angles(ux, uy, uz)
+        return out
+
     def _initialise(self, z: np.ndarray, t: float) -> None:
         cfg = self.config
         theta, phi = float(z[0]), float(z[1])
+        if self.ig is not None:  # the angles less the replica's error (times the gain it has, or its prior 1)
+            g0 = self._gain[0] if self._gain is not None else 1.0
+            theta, phi = theta - g0 * self._rep_err[0], phi - g0 * self._rep_err[1]
         b0 = np.array(self.mount.gyro_bias) if self.mount.gyro_bias is not None else np.zeros(3)
         kth, kps = (float(v[0]) for v in self._coupling(np.array([phi]), np.array([theta])))
         sth, cth, sph, cph = math.sin(theta), math.cos(theta), math.sin(phi), math.cos(phi)
         col = np.array([-kps * sth * cph + kth * sph, kps * sth * sph + kth * cph, kps * cth + 1.0])
         col_s = self.r_bs.T @ col
         w = float(col_s @ (z[2:] - b0) / (col_s @ col_s))
-        x = np.array([phi, w, theta, kth * w, kps * w, *b0] + [0.0] * (self.nx - NX))
+        x = np.zeros(self.nx)
+        x[:NX] = [phi, w, theta, kth * w, kps * w, *b0]
         bsd = cfg.bias_sd0 if self.mount.gyro_bias is None else min(cfg.bias_sd0, math.radians(0.05))
         ang2 = cfg.angle_noise ** 2 + cfg.tilt_error_sd ** 2
-        P = np.diag([ang2, (2 * bsd + cfg.gyro_noise) ** 2, ang2,
-                     cfg.rate_dev_sd ** 2 + (2 * bsd) ** 2, cfg.rate_dev_sd ** 2 + (2 * bsd) ** 2,
-                     bsd ** 2, bsd ** 2, bsd ** 2] + [cfg.tilt_error_sd ** 2] * (self.nx - NX))
+        P = np.zeros((self.nx, self.nx))
+        P[:NX, :NX] = np.diag([ang2, (2 * bsd + cfg.gyro_noise) ** 2, ang2,
+                               cfg.rate_dev_sd ** 2 + (2 * bsd) ** 2, cfg.rate_dev_sd ** 2 + (2 * bsd) ** 2,
+                               bsd ** 2, bsd ** 2, bsd ** 2])
+        if self.ie is not None:
+            P[self.ie, self.ie] = P[self.ie + 1, self.ie + 1] = cfg.tilt_error_sd ** 2
+        if self.ig is not None:
+            g, vg = self._gain if self._gain is not None else (1.0, cfg.fusion_gain_sd0 ** 2)
+            x[self.ig], P[self.ig, self.ig] = g, vg
+        if self.ik is not None:
+            if self._params is None:  # the model's stiffness and the configured damping, held (no variance) until
+                xp = np.array([0.0, cfg.damping])  # learn_start, when their prior variance is opened
+                Pp = np.eye(2) * 1e-12
+                self._prior_pending = True
+            else:  # a re-initialisation keeps what was learnt
+                xp, Pp = self._params
+            x[self.ik:self.ic + 1] = xp
+            P[self.ik:self.ic + 1, self.ik:self.ic + 1] = Pp
         self.ukf.x = x
         self.ukf.P = P
         self.ukf.sigmas_f = self.ukf.points_fn.sigma_points(x, P)
         self._t = t
         self._rejects = 0
+        self._learn_from = t + cfg.learn_start
 
     def reset(self) -> None:
-        """Forget the state: the next sample initialises the filter."""
+        """Forget the state: the next sample initialises the filter (the learnt stiffness and damping stay)."""
         self._t = None
         self._seq = None
+
+    def _open_prior(self) -> None:
+        """Learning starts: the stiffness and damping get their prior variance (until now they were the model's)."""
+        cfg = self.config
+        self._prior_pending = False
+        self.ukf.P[self.ik, self.ik] += cfg.stiffness_sd0 ** 2
+        self.ukf.P[self.ic, self.ic] += cfg.damping_sd0 ** 2
+
+    def forget_parameters(self) -> None:
+        """Back to the priors for the stiffness and damping at the next initialisation (and now, if running)."""
+        self._params = None
+        if self.ik is not None and self._t is not None:
+            cfg = self.config
+            P = self.ukf.P
+            sl = slice(self.ik, self.ic + 1)
+            P[sl, :] = 0.0
+            P[:, sl] = 0.0
+            P[sl, sl] = np.diag([cfg.stiffness_sd0 ** 2, cfg.damping_sd0 ** 2])
+            self.ukf.x[sl] = [0.0, cfg.damping]
 
     def _update(self, z: np.ndarray) -> tuple[bool, bool]:
         cfg = self.config
@@ -457,6 +714,9 @@ class RockingEstimator:
         S = (dz.T * Wc) @ dz + self._Rm
         if cfg.sample_age_sd > 0:
             S += self._age_noise(ukf.x)
+        if cfg.gyro_scale_sd > 0:
+            om = zp[2:] - ukf.x[5:8]
+            S[2:, 2:] += np.eye(3) * (cfg.gyro_scale_sd ** 2 * float(om @ om))
         Pxz = (dx.T * Wc) @ dz
         y = z - zp
         y[1] = wrap(y[1])
@@ -479,12 +739,28 @@ class RockingEstimator:
         else:
             return False, False
         Ss = S[idx, idx]
-        _, kt, info = dposv(Ss, Pxz[:, idx].T)
+        Pz = Pxz[:, idx]
+        _, kt, info = dposv(Ss, Pz.T)
         if info != 0:
             return False, False
         K = kt.T
+        hold_params = self.ik is not None and not self.learning
+        if hold_params or self._moving:
+            # states held (Schmidt's consider update): no gain for them, and the covariance updated for that
+            # sub-optimal gain. The stiffness and damping while the apex moves or a hand holds the object; the gyro
+            # biases and the fusion replica's gain while the apex moves (the cage's knocks and the counter-roll would
+            # be taken for an offset and for the fusion's error)
+            if hold_params:
+                K[self.ik:self.ic + 1] = 0.0
+            if self._moving:
+                K[5:8] = 0.0
+                if self.ig is not None:
+                    K[self.ig] = 0.0
+            KP = K @ Pz.T
+            P = ukf.P - KP - KP.T + K @ Ss @ K.T
+        else:
+            P = ukf.P - K @ Ss @ K.T
         ukf.x = ukf.x + K @ y[idx]
-        P = ukf.P - K @ Ss @ K.T
         ukf.P = 0.5 * (P + P.T)
         return use_a, use_g
 
@@ -500,6 +776,14 @@ class RockingEstimator:
             elif gap == 0 or gap >= SEQ_MODULUS // 2:
                 return  # duplicate or late: keep the newest
         self._seq = seq
+
+    def _keep_parameters(self) -> None:
+        x = self.ukf.x
+        lo, hi = self._log_bounds
+        x[self.ik] = min(max(x[self.ik], lo), hi)
+        x[self.ic] = max(x[self.ic], 0.0)
+        sl = slice(self.ik, self.ic + 1)
+        self._params = (x[sl].copy(), self.ukf.P[sl, sl].copy())
 
     # -- public -----------------------------------------------------------------------------------------------------
     def update(self, sample: ImuSample) -> RockingEstimate | None:
@@ -517,6 +801,9 @@ class RockingEstimator:
             self._note_seq(sample)  # it arrived: not a missing sample
             return None
         self._note_seq(sample)
+        if self.replica:
+            zc = self._replica(sample, t, z)
+            self._rep_err = (float(z[0] - zc[0]), float(wrap(z[1] - zc[1])))
         reset = False
         if self._t is None:
             self._initialise(z, t)
@@ -535,6 +822,10 @@ class RockingEstimator:
                 reset = True
                 used = (True, True)
             else:
+                if self._settle_until is not None and t > self._settle_until:
+                    self._set_mode(False)
+                if self._prior_pending and self.learning:
+                    self._open_prior()
                 self.ukf.Q = self._Q(dt)
                 self.ukf.predict(dt=dt)
                 self._t = t
@@ -549,11 +840,28 @@ class RockingEstimator:
                         reset = True
         st.updates += 1
         x, P = self.ukf.x, self.ukf.P
+        if self.ik is not None:
+            self._keep_parameters()
+            k, c = math.exp(float(x[self.ik])), float(x[self.ic])
+            ksd, csd = k * math.sqrt(max(P[self.ik, self.ik], 0.0)), math.sqrt(max(P[self.ic, self.ic], 0.0))
+        else:
+            k, c, ksd, csd = 1.0, cfg.damping, 0.0, 0.0
+        fe = [0.0, 0.0]
+        if self.ig is not None:
+            g = float(x[self.ig])
+            fe = [g * self._rep_err[0], g * self._rep_err[1]]
+            self._gain = (min(max(g, 0.0), 2.0), float(P[self.ig, self.ig]))
+            x[self.ig] = self._gain[0]
+        if self.ie is not None:
+            fe[0] += float(x[self.ie])
+            fe[1] += float(x[self.ie + 1])
         return RockingEstimate(
             t_device=t, t_host=float(sample.t_host), phi=float(x[0]), phi_dot=float(x[1]), theta=float(x[2]),
             theta_dot=float(x[3]), psi_dot=float(x[4]), gyro_bias=(float(x[5]), float(x[6]), float(x[7])),
             phi_sd=math.sqrt(max(P[0, 0], 0.0)), phi_dot_sd=math.sqrt(max(P[1, 1], 0.0)),
-            used_angles=bool(used[0]), used_gyro=bool(used[1]), reset=reset, t_state=t - cfg.sample_delay)
+            used_angles=bool(used[0]), used_gyro=bool(used[1]), reset=reset, t_state=t - cfg.sample_delay,
+            stiffness=k, damping=c, stiffness_sd=ksd, damping_sd=csd, period=self.model_period / math.sqrt(k),
+            fusion_error=(fe[0], fe[1]))
 
 
 __all__ = ["EstimatorConfig", "EstimatorStats", "ReducedTable", "RockingEstimate", "RockingEstimator",

@@ -97,9 +97,12 @@ def matrix_rpy(r: np.ndarray) -> tuple[float, float, float]:
 
 
 def rotation_angle(ra: np.ndarray, rb: np.ndarray) -> float:
-    """Angle (rad) of the rotation ra^T rb: how far apart two rotations are."""
-    c = (np.trace(np.asarray(ra).T @ np.asarray(rb)) - 1.0) / 2.0
-    return math.acos(min(1.0, max(-1.0, c)))
+    """Angle (rad) of the rotation ra^T rb: how far apart two rotations are. atan2 of the sine (from the skew part)
+    and the cosine (from the trace): exact near 0, where acos of the trace alone bottoms out at ~2e-8 rad."""
+    r = np.asarray(ra).T @ np.asarray(rb)
+    c = (np.trace(r) - 1.0) / 2.0
+    s = 0.5 * math.sqrt((r[2, 1] - r[1, 2]) ** 2 + (r[0, 2] - r[2, 0]) ** 2 + (r[1, 0] - r[0, 1]) ** 2)
+    return math.atan2(s, c)
 
 
 def gravity_up_sensor(quats: np.ndarray) -> np.ndarray:
@@ -231,13 +234,19 @@ def _arrays(samples: Sequence[ImuSample], name: str, minimum: int):
 def calibrate_mount(rest: Sequence[ImuSample], rocking: Sequence[ImuSample], kin: ConeKinematics, hee: float, *,
                     gravity_source: str = "quat", max_rest_rate: float = math.radians(5.0),
                     max_rest_spread: float = math.radians(1.0), max_sharpness: float = 0.05,
-                    fast_fraction: float = 0.0) -> MountCalibration:
+                    fast_fraction: float = 0.0, refine: int = 3) -> MountCalibration:
     """Mounting rotation from a rest recording at phi = 0 and a small-rocking recording (see the module doc).
 
     `rest`: samples with the object still at its equilibrium; `rocking`: samples of small free rocking about
     phi = 0 (a few degrees is plenty). `kin`/`hee`: the object's kinematics and the apex height (theta0).
     Raises ValueError when the recordings cannot support a calibration (motion during rest, no rocking, an
-    axis nearly parallel to gravity)."""
+    axis nearly parallel to gravity).
+
+    `refine` (iterations, 0: TRIAD only): the rotation axis is A - G(phi), which turns in the body frame as the
+    contact G moves along the rim, so the principal axis of a swing of a few degrees or more is not A - G(0)
+    (14 deg: 0.4 deg off, x 2.8 in the heading). The refinement pairs every rocking sample's gyro direction with
+    A - G(phi_k) at its own phi_k (read from the quaternion through the current mount) and solves Wahba's problem
+    (SVD) with gravity at rest weighted as the primary pair, a few times."""
     kin.check_height(hee)
     if gravity_source not in ("quat", "accel"):
         raise ValueError(f"gravity_source must be 'quat' or 'accel', got {gravity_source!r}")
@@ -287,11 +296,34 @@ def calibrate_mount(rest: Sequence[ImuSample], rocking: Sequence[ImuSample], kin
     if (axis_s @ up_s) * (axis_b @ up_b) < 0:
         axis_s = -axis_s
     r_bs = triad(up_b, axis_b, up_s, axis_s)
+    if refine:
+        r_bs = _refine_along_the_swing(r_bs, up_b, up_s, np.array([s.quat for s in rocking], dtype=float), w, kin,
+                                       iterations=refine)
     resid = math.acos(min(1.0, float((r_bs @ axis_s) @ axis_b)))
     mount = MountConfig.from_matrix(r_bs, gyro_bias=tuple(float(x) for x in bias))
     return MountCalibration(mount=mount, gravity_sensor=tuple(float(x) for x in up_s), gravity_spread=spread,
                             axis_sensor=tuple(float(x) for x in axis_s), axis_sharpness=sharp,
                             axis_gravity_angle=ang, axis_residual=resid, n_rest=len(rest), n_rock=len(rocking))
+
+
+def _refine_along_the_swing(r_bs, up_b, up_s, quats, w, kin: ConeKinematics, iterations: int = 3) -> np.ndarray:
+    """Wahba's problem: gravity at rest (weight: 100 x all the gyro weights, the primary pair) and each rocking
+    sample's gyro direction paired with the instantaneous rotation axis A - G(phi_k) (weight |w|^2)."""
+    ups = gravity_up_sensor(quats)
+    speed2 = np.sum(w * w, axis=1)
+    keep = speed2 > 0.01 * speed2.max()
+    ups, w, speed2 = ups[keep], w[keep], speed2[keep]
+    w_hat = w / np.sqrt(speed2)[:, None]
+    for _ in range(iterations):
+        g_b = ups @ r_bs.T
+        phi = np.arctan2(g_b[:, 1], -g_b[:, 0])
+        axes = kin.apex_body[None, :] - np.column_stack([kin.R * np.cos(phi), -kin.R * np.sin(phi), np.zeros(len(phi))])
+        axes /= np.linalg.norm(axes, axis=1)[:, None]
+        sign = np.sign(np.sum((w_hat @ r_bs.T) * axes, axis=1))
+        B = (axes * (speed2 * sign)[:, None]).T @ w_hat + 100.0 * speed2.sum() * np.outer(up_b, up_s)
+        u, _, vt = np.linalg.svd(B)
+        r_bs = u @ np.diag([1.0, 1.0, np.linalg.det(u @ vt)]) @ vt
+    return r_bs
 
 
 __all__ = ["MountCalibration", "MountConfig", "calibrate_mount", "gravity_up_sensor", "load_mount", "matrix_quat",

@@ -6,7 +6,8 @@ detector needs; a relocation command itself takes time to land. So:
 
 `ZeroVelocityPredictor` forecasts the next zero from the estimator's state: during the outward half-swing
 (phi * phi_dot > 0, the velocity decaying towards the turning point) it integrates the exact reduced dynamics
-(the estimator's tabulated RockingModel terms, damping included) forward from (phi, phi_dot) with RK4 steps
+(the estimator's tabulated RockingModel terms, with the stiffness scale and damping each estimate carries: the
+adaptive estimator's current ones) forward from (phi, phi_dot) with RK4 steps
 of `step` until phi_dot changes sign, and locates the root on the last step by cubic Hermite interpolation of
 phi_dot (using phi_ddot at both ends). The forecast is in device time; it is mapped to the host clock through
 the running minimum of t_host - t_device (the clock offset plus the fastest-path transport latency) minus the
@@ -123,22 +124,26 @@ class ZeroVelocityPredictor:
     def for_estimator(estimator: RockingEstimator, config: ZeroVelocityConfig | None = None) -> "ZeroVelocityPredictor":
         return ZeroVelocityPredictor(estimator.table, config)
 
-    def time_to_zero(self, phi: float, w: float) -> tuple[float, float] | None:
-        """(time until phi_dot = 0, phi there) integrating the reduced dynamics; None beyond the horizon."""
+    def time_to_zero(self, phi: float, w: float, stiffness: float = 1.0,
+                     damping: float | None = None) -> tuple[float, float] | None:
+        """(time until phi_dot = 0, phi there) integrating the reduced dynamics (with the stiffness scale and the
+        damping given: an adaptive estimator's current ones; default the table's model); None beyond the horizon."""
         acc = self.table.accel_scalar
+        k = stiffness
+        c = self.table.damping if damping is None else damping
         h = self.config.step
         t = 0.0
-        a = acc(phi, w)
+        a = acc(phi, w, k, c)
         s = 1.0 if w > 0 else -1.0
         nmax = int(math.ceil(self.config.horizon / h))
         for _ in range(nmax):
             k1p, k1w = w, a
-            k2p, k2w = w + 0.5 * h * k1w, acc(phi + 0.5 * h * k1p, w + 0.5 * h * k1w)
-            k3p, k3w = w + 0.5 * h * k2w, acc(phi + 0.5 * h * k2p, w + 0.5 * h * k2w)
-            k4p, k4w = w + h * k3w, acc(phi + h * k3p, w + h * k3w)
+            k2p, k2w = w + 0.5 * h * k1w, acc(phi + 0.5 * h * k1p, w + 0.5 * h * k1w, k, c)
+            k3p, k3w = w + 0.5 * h * k2w, acc(phi + 0.5 * h * k2p, w + 0.5 * h * k2w, k, c)
+            k4p, k4w = w + h * k3w, acc(phi + h * k3p, w + h * k3w, k, c)
             p1 = phi + h / 6 * (k1p + 2 * k2p + 2 * k3p + k4p)
             w1 = w + h / 6 * (k1w + 2 * k2w + 2 * k3w + k4w)
-            a1 = acc(p1, w1)
+            a1 = acc(p1, w1, k, c)
             if w1 * s <= 0:
                 tau = _hermite_root(w, a, w1, a1, h)
                 # phi at the root: cubic Hermite of phi with slopes w, w1
@@ -176,7 +181,7 @@ class ZeroVelocityPredictor:
             self._armed = sign
         self.last_forecast = None
         if self._armed and phi * w > 0:
-            r = self.time_to_zero(phi, w)
+            r = self.time_to_zero(phi, w, est.stiffness, est.damping)
             if r is not None:
                 tz_dev = _t_state(est) + r[0]
                 tz_host = tz_dev + self._offset - cfg.latency
