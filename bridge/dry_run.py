@@ -29,7 +29,9 @@ from twin.control.config import ControllerConfig, Workcell
 from twin.control.controller import ControllerResult, RockWalkController
 from twin.model.gait import GaitConfig
 from twin.robot.interfaces import CB3_PERIOD, E_SERIES_PERIOD, ImuSample
+from twin.model.kinematics import euler_from_rotation
 from twin.runs.folder import RunWriter
+from twin.sim.dissipation import rim_lowest_point
 from twin.sim.hand import Hand
 from twin.sim.imu import SimImu, SimImuConfig
 from twin.sim.scene import Scene
@@ -62,51 +64,34 @@ class DryRunConfig:
     predict: bool = True  # run the model's gait prediction for the summary
 
 
-class SceneClock:
-    """Simulation time (twin.robot.interfaces.Clock): the controller's clock in the twin."""
+class LinkFailure:
+    """The IMU as the controller sees it: the scene's SceneImu, with a link that can die at `fail_at` (from then
+    on nothing is delivered, as when a serial cable is pulled: the reader just stops getting lines)."""
 
-    def __init__(self, scene: Scene):
-        self._scene = scene
-
-    def now(self) -> float:
-        return float(self._scene.time)
-
-    def sleep_until(self, t: float) -> None:  # time advances only with the robot's sync()
-        return None
-
-
-class _SceneImuFeed:
-    """The scene's simulated IMU as an Imu: samples delivered so far, oldest first; read() never waits (in
-    simulation time nothing arrives between two steps). `fail_at`: from that time on nothing is delivered."""
-
-    def __init__(self, scene: Scene):
-        self._scene = scene
-        self._i = 0
-        self.fail_at: float | None = None
+    def __init__(self, imu, fail_at: float | None = None):
+        self._imu = imu
+        self.fail_at = fail_at
 
     def read(self, timeout: float | None = None) -> ImuSample | None:
-        buf = self._scene.imu_samples
-        if self._i < len(buf):
-            s = buf[self._i]
-            if self.fail_at is not None and s.t_host >= self.fail_at:
-                return None
-            self._i += 1
-            return s
-        return None
+        s = self._imu.read(timeout)
+        if s is not None and self.fail_at is not None and s.t_host >= self.fail_at:
+            return None
+        return s
 
     def samples(self):
         while (s := self.read()) is not None:
             yield s
 
     def close(self) -> None:
-        pass
+        self._imu.close()
 
 
 class World:
     """What happens around the controller between its periods: the hand, injected faults."""
 
-    def __init__(self, scene: Scene, cfg: DryRunConfig, hand: Hand | None, imu: _SceneImuFeed):
+    def __init__(self, scene: Scene, cfg: DryRunConfig, hand: Hand | None, imu: LinkFailure, video=None):
         self.scene, self.cfg, self.hand, self.imu = scene, cfg, hand, imu
+        self.video = video
         self.robot: PyBulletRobot | None = None
         self.events: list[tuple[float, str]] = []
         self._knocked = False
@@ -129,6 +114,8 @@ class World:
             self.robot.trigger_protective_stop()
             self.events.append((t, "protective stop"))
         self.scene.step_for(duration)
+        if self.video is not None:
+            self.video.maybe_capture()
 
     def _knock(self) -> None:
         import pybullet as p
@@ -153,12 +140,8 @@ class TruthLog:
         self._last_step = 0
 
     def signal(self, row: dict) -> None:
-        from twin.sim.dissipation import rim_lowest_point
-
         s = self.scene
-        pos, rot = s._body_pose()  # noqa: SLF001 -- the scene's body pose in the geometry frame
-        from twin.model.kinematics import euler_from_rotation
-
+        pos, rot = s.body_pose()
         psi, theta, phi = euler_from_rotation(rot)
         apex = pos + rot @ s.kin.apex_body
         g = rim_lowest_point(pos, rot, s.geometry.rim_radius)
@@ -182,6 +165,38 @@ def default_start(gait: GaitConfig) -> tuple[float, float]:
     return (-0.5 * expected * math.cos(gait.heading), -0.5 * expected * math.sin(gait.heading))
 
 
+def _check_reachable(ccfg: ControllerConfig, scene: Scene, gait: GaitConfig, start_xy, prediction) -> None:
+    """Before any motion: the goal (or, in heading mode, the walk the prediction expects) within the arm's
+    reach along the whole way (twin.control.workspace). A goal out of reach is an error; a step count that
+    would walk out of reach is one too (the walk would stop at the edge)."""
+    from twin.control.workspace import expected_path, first_unreachable
+    from twin.model import ur10, ur10_fast
+
+    w = ccfg.workcell
+    q0 = scene.arm.joint_positions()
+    params = ur10.UR10 if w.arm == "ur10" else ur10.UR10E
+    tool = ur10_fast.fk(q0, params)
+    t_wb = w.world_from_base()
+    apex_b = tool[:3, :3] @ np.asarray(w.tcp_offset) + tool[:3, 3]
+    apex_w = t_wb[:3, :3] @ apex_b + t_wb[:3, 3]
+    if gait.goal is not None:
+        bad = first_unreachable(w, tool, q0, apex_w, np.array(gait.goal))
+        if bad is not None:
+            s, at, why = bad
+            raise ValueError(f"--goal {gait.goal[0]:g} {gait.goal[1]:g}: out of the arm's reach: {s:.2f} m along the "
+                             f"way the apex would be at ({at[0]:.2f}, {at[1]:.2f}) m: {why}")
+        return
+    length = prediction.displacement if prediction is not None else 0.016 * gait.steps
+    pair = 2.0 * length / max(gait.steps, 1)
+    path = expected_path(apex_w[:2], gait.heading, length, gait.turn_per_pair, pair)
+    bad = first_unreachable(w, tool, q0, apex_w, path)
+    if bad is not None:
+        s, at, why = bad
+        raise ValueError(f"--steps {gait.steps}: the walk (about {length:.2f} m) leaves the arm's reach after about "
+                         f"{s:.2f} m, at ({at[0]:.2f}, {at[1]:.2f}) m ({why}): walk fewer steps, turn (--turn-deg) "
+                         f"or give a --goal")
+
+
 @dataclass
 class DryRunResult:
     out: Path
@@ -192,8 +207,9 @@ class DryRunResult:
 
 
 def run_dry(cfg: DryRunConfig, out: str | Path, *, progress: bool = True, gui: bool = False,
-            video=None) -> DryRunResult:
-    """Run the dry run and write the run folder `out` (see the module docstring)."""
+            video: str | Path | None = None, plots: bool = True) -> DryRunResult:
+    """Run the dry run and write the run folder `out` (see the module docstring); `video`: an .mp4 or .gif
+    rendered headless; `plots`: the run folder's PNGs."""
     from twin.runs.summary import summarize
 
     gait = cfg.gait
@@ -202,16 +218,14 @@ def run_dry(cfg: DryRunConfig, out: str | Path, *, progress: bool = True, gui: b
     period = RATES[cfg.rate]
     scene_cfg = dataclasses.replace(cfg.scene, ab=gait.ab, gui=gui or cfg.scene.gui)
     start_xy = cfg.start_xy if cfg.start_xy is not None else default_start(gait)
+    rod_d = __import__("twin.model.geometry", fromlist=["load_preset"]).load_preset(scene_cfg.preset).geometry.rod_diameter
     workcell = Workcell(base_position=scene_cfg.arm_base_position, base_yaw=scene_cfg.arm_base_yaw,
-                        tcp_offset=(0.0, 0.0, scene_cfg.cage_standoff))
+                        tcp_offset=(0.0, 0.0, scene_cfg.cage_standoff),
+                        cage_clearance=0.5 * (scene_cfg.cage_hole_diameter - rod_d))
     ccfg = ControllerConfig(gait=gait, workcell=dataclasses.replace(workcell, floor_height=0.0),
                             preset=scene_cfg.preset, damping=scene_cfg.damping)
     wall0 = time.perf_counter()
     prediction = None
-    if cfg.predict and gait.kind == "regulated" and gait.start == "hand":
-        from twin.model.prediction import predict
-
-        prediction = predict(gait, preset=scene_cfg.preset, damping=scene_cfg.damping, start_xy=start_xy)
     with Scene(scene_cfg) as scene:
         phi0 = gait.rock if gait.start == "hand" else 0.0
         apex0 = np.array([start_xy[0], start_xy[1], gait.hee + scene.rim_floor_offset])
@@ -220,14 +234,29 @@ def run_dry(cfg: DryRunConfig, out: str | Path, *, progress: bool = True, gui: b
         if gait.start == "hand":
             hand = Hand(scene)
             hand.hold()
+        if gait.goal is not None:
+            _check_reachable(ccfg, scene, gait, start_xy, None)
+        if cfg.predict and gait.kind == "regulated" and gait.start == "hand":
+            from twin.model.prediction import predict
+
+            prediction = predict(gait, preset=scene_cfg.preset, damping=scene_cfg.damping, start_xy=start_xy)
+        if gait.goal is None:
+            _check_reachable(ccfg, scene, gait, start_xy, prediction)
         imu_cfg = dataclasses.replace(cfg.imu, seed=cfg.seed)
-        scene.attach_imu(SimImu(imu_cfg))
-        imu = _SceneImuFeed(scene)
-        world = World(scene, cfg, hand, imu)
+        imu = LinkFailure(scene.attach_imu(SimImu(imu_cfg)))
+        recorder = None
+        if video is not None:
+            from twin.sim.video import VideoRecorder
+
+            recorder = VideoRecorder(scene, video)
+        world = World(scene, cfg, hand, imu, recorder)
         base_z = scene_cfg.arm_base_position[2]
-        robot = PyBulletRobot(scene.arm, period, step_fn=world.step, safety=SafetyConfig(floor_z=-base_z))
+        robot = PyBulletRobot(scene.arm, period, step_fn=world.step,
+                              safety=SafetyConfig(floor_z=-base_z, stop_decel=ccfg.supervisor.stop_decel,
+                                                  speed_fraction=gait.speed_fraction,
+                                                  tcp_speed_max=gait.tcp_speed_max))
         world.robot = robot
-        clock = SceneClock(scene)
+        clock = robot.clock  # simulation time (twin.robot.clock.SimClock), the IMU's t_host clock too
         config_dict = {"kind": "dry-run", "rate_hz": cfg.rate, "seed": cfg.seed, "start_xy": list(start_xy),
                        "release_after_s": cfg.release_after, "gait": dataclasses.asdict(gait),
                        "scene": dataclasses.asdict(scene_cfg), "imu": dataclasses.asdict(imu_cfg),
@@ -244,10 +273,7 @@ def run_dry(cfg: DryRunConfig, out: str | Path, *, progress: bool = True, gui: b
             from twin.control.paper import paper_waypoints
 
             paper = paper_waypoints(gait, scene.kin, start_xy)
-        ctl = RockWalkController(robot, imu, clock, ccfg, log=log,
-                                 paper_waypoints=None if paper is None else paper.waypoints)
-        if paper is not None:
-            ctl.paper_sweep = paper.sweep
+        ctl = RockWalkController(robot, imu, clock, ccfg, log=log, paper_plan=paper)
         max_time = cfg.max_time if cfg.max_time is not None else cfg.release_after + 2.2 * gait.steps * 1.6 + 10
         previous = signal.getsignal(signal.SIGTERM)
 
@@ -260,13 +286,7 @@ def run_dry(cfg: DryRunConfig, out: str | Path, *, progress: bool = True, gui: b
             previous = None
         result = ctl.result
         try:
-            while ctl.phase.value != "done":
-                ctl.step()
-                if scene.time > max_time:
-                    ctl._stop(__import__("twin.control.controller", fromlist=["StopReason"]).StopReason.STALL,
-                              f"the run exceeded its time limit of {max_time:.0f} s")
-        except KeyboardInterrupt:
-            ctl.run()  # the controller stops the arm and settles
+            ctl.run(max_time=max_time)
         finally:
             if previous is not None:
                 signal.signal(signal.SIGTERM, previous)
@@ -275,10 +295,26 @@ def run_dry(cfg: DryRunConfig, out: str | Path, *, progress: bool = True, gui: b
             result = ctl.result
             sim_s = scene.time
             wall = time.perf_counter() - wall0
+            writer.flush()
             summary = summarize(writer.path, result, gait, prediction=prediction, wall_s=wall, sim_s=sim_s,
                                 start_xy=start_xy, preset=scene_cfg.preset)
+            if recorder is not None:
+                recorder.close()
+                summary["video"] = str(video)
+                summary["video_frames"] = recorder.frames
             writer.close(summary)
+    if plots:
+        from twin.model.geometry import load_preset
+        from twin.model.planner import GaitPlanner, GaitSpec
+        from twin.runs.plots import plot_run
+
+        ideal = None
+        if gait.kind == "regulated" or gait.kind == "paper":
+            ideal = GaitPlanner(load_preset(scene_cfg.preset).geometry).plan(GaitSpec(
+                ab=gait.ab, hee=gait.hee, rock=gait.rock, steps=gait.steps, heading=gait.heading,
+                start=tuple(start_xy)))
+        plot_run(out, ideal=ideal, predicted=prediction)
     return DryRunResult(out=Path(out), controller=result, summary=summary, wall_s=wall, sim_s=sim_s)
 
 
-__all__ = ["DryRunConfig", "DryRunResult", "Faults", "SceneClock", "World", "run_dry"]
+__all__ = ["DryRunConfig", "DryRunResult", "Faults", "World", "run_dry"]

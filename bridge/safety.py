@@ -14,11 +14,14 @@ per-period step is shortened *along the same joint-space direction* until the fa
 command lags but stays on the commanded path); each such period is counted in `SafetyFilter.scaled`, and the
 shortened target is checked against every other limit like any other. The default is "reject".
 
-Speed caps: a fraction (default 0.25) of the UR10 maxima (2.094 rad/s base/shoulder, 3.14 rad/s others).
-The per-period jump limit is cap x period (+ a relative tolerance of 1e-9 for rounding).
+Limits by default are the UR10's, read from their one source, twin.model.ur10.UR10 (docs/sources.md s5): joint
+positions q_min..q_max (+-2 pi, the elbow +-pi as the arm's URDF) and speed caps a fraction (default 0.25) of the
+joint speed maxima qd_max (120 deg/s base and shoulder, 180 deg/s the others). The per-period jump limit is
+cap x period (+ a relative tolerance of 1e-9 for rounding).
 
 `HostWatchdog`: the host side of "stop when commands stop": armed by the first command, expired when no command
-came for `watchdog_timeout` (50 ms) of the backend's clock; the backends stop the arm then.
+came for `watchdog_timeout` (50 ms) of the backend's clock (robot.clock); it stops the arm then, and the next
+command raises WatchdogTripped (a SafetyViolation) once. Both backends use this one trip.
 
 `check_address_armed(host, armed)`: a non-loopback robot address needs an explicit arming flag.
 """
@@ -33,6 +36,8 @@ from typing import Callable, Sequence
 import numpy as np
 
 from twin.config import load_toml
+from twin.model import ur10_fast
+from twin.model.ur10 import UR10
 from twin.robot.interfaces import (
     NotRunning,
     ProtectiveStop,
@@ -41,11 +46,9 @@ from twin.robot.interfaces import (
     RuntimeState,
     SafetyMode,
     SafetyViolation,
+    WatchdogTripped,
 )
 
-#: UR10 (CB3) joint speed maxima, rad/s, base..wrist3 (docs/sources.md s5).
-UR10_JOINT_SPEED_MAX = (2.094, 2.094, 3.14, 3.14, 3.14, 3.14)
-TWO_PI = 2.0 * math.pi
 JUMP_POLICIES = ("reject", "scale")
 
 
@@ -53,10 +56,10 @@ JUMP_POLICIES = ("reject", "scale")
 class SafetyConfig:
     """Limits of the safety filter. Lengths in metres (robot base frame), angles in radians, times in seconds."""
 
-    joint_min: tuple[float, ...] = (-TWO_PI,) * 6
-    joint_max: tuple[float, ...] = (TWO_PI,) * 6
+    joint_min: tuple[float, ...] = UR10.q_min  # the arm's position limits
+    joint_max: tuple[float, ...] = UR10.q_max
     joint_margin: float = 0.05  # targets must stay this far inside [joint_min, joint_max]
-    joint_speed_max: tuple[float, ...] = UR10_JOINT_SPEED_MAX  # hardware maxima
+    joint_speed_max: tuple[float, ...] = UR10.qd_max  # hardware maxima
     speed_fraction: float = 0.25  # the caps are this fraction of joint_speed_max
     tcp_speed_max: float = 0.5  # m/s, between consecutive commands
     floor_z: float = 0.0  # the floor plane's height in the base frame (negative on a pedestal)
@@ -112,14 +115,17 @@ class SafetyConfig:
         return load_toml(SafetyConfig, path, table=table)
 
 
-def _default_fk():
-    from twin.model import ur10  # late import: the kinematics module is another engineer's
-
-    return ur10.fk
-
-
 class HostWatchdog:
-    """Expires `timeout` seconds after the last `feed()`, on whatever clock the caller passes in."""
+    """Expires `timeout` seconds after the last `feed()`, on whatever clock the caller passes in.
+
+    The trip, written once for both backends (bridge.pybullet_backend, bridge.rtde.backend):
+
+        servo_j:  watchdog.raise_if_tripped(); ...; watchdog.feed(clock.now())
+        periodic: if streaming: watchdog.poll(clock.now(), stop_the_arm)
+
+    poll() stops the arm (the backend's `stop` callable), counts the trip in `trips` and latches it; the next
+    servo_j raises WatchdogTripped once (the stream was broken), the one after goes through.
+    """
 
     def __init__(self, timeout: float):
         if not (math.isfinite(timeout) and timeout > 0):
@@ -127,6 +133,7 @@ class HostWatchdog:
         self.timeout = float(timeout)
         self.last: float | None = None
         self.trips = 0
+        self.tripped = False  # latched by poll(), cleared by raise_if_tripped()
 
     def feed(self, now: float) -> None:
         self.last = float(now)
@@ -145,6 +152,23 @@ class HostWatchdog:
         self.last = None
         self.trips += 1
         return True
+
+    def poll(self, now: float, stop: Callable[[], object]) -> bool:
+        """If expired at `now`: call `stop()` (stop the arm), latch the trip for the next command; True then."""
+        if not self.expired(now):
+            return False
+        self.tripped = True
+        stop()
+        return True
+
+    def raise_if_tripped(self) -> None:
+        """Raise WatchdogTripped once after a trip (the next command after it goes through)."""
+        if self.tripped:
+            self.tripped = False
+            raise WatchdogTripped(
+                f"host watchdog: no command for more than {self.timeout} s, the arm was stopped; restart the "
+                f"stream from the current state"
+            )
 
 
 def check_state(state: RobotState) -> None:
@@ -171,7 +195,8 @@ def _name(enum_cls, v) -> str:
 class SafetyFilter:
     """Checks (and under jump_policy "scale" shortens) each joint command; keeps the last accepted one.
 
-    fk(q) -> 4x4 TCP transform in the base frame (default: twin.model.ur10.fk). `period` is the command period.
+    fk(q) -> 4x4 TCP transform in the base frame (default: twin.model.ur10_fast.fk, = twin.model.ur10.fk to
+    1e-12 in plain floats). `period` is the command period.
     """
 
     def __init__(self, config: SafetyConfig | None = None, period: float = 0.008, fk: Callable | None = None):
@@ -190,7 +215,7 @@ class SafetyFilter:
     @property
     def fk(self) -> Callable:
         if self._fk is None:
-            self._fk = _default_fk()
+            self._fk = ur10_fast.fk
         return self._fk
 
     @property
@@ -317,7 +342,6 @@ def check_address_armed(host: str, armed: bool) -> None:
 
 
 __all__ = [
-    "UR10_JOINT_SPEED_MAX",
     "SafetyConfig",
     "SafetyFilter",
     "HostWatchdog",

@@ -13,6 +13,8 @@ from typing import Sequence
 import numpy as np
 import pytest
 
+from twin.model.ur10 import UR10
+
 UR10_HOME = (0.0, -1.5708, 1.5708, -1.5708, -1.5708, 0.0)
 
 # a distinct loopback address per emulator: ur_rtde needs the standard ports, so tests must not share an address.
@@ -52,7 +54,7 @@ class KinematicArm:
         self._q = np.array(q0, dtype=float)
         self._qd = np.zeros(6)
         self._target = self._q.copy()
-        self._qd_max = np.full(6, 3.14)
+        self._qd_max = np.array(UR10.qd_max)
         self._t = 0.0
         self.steps = 0
 
@@ -198,16 +200,16 @@ def _child_main(argv) -> int:
         arm = KinematicArm()
     emu = UrEmulator(arm, host=a.host, frequency=a.frequency, controller_version=a.controller_version)
     print("READY " + json.dumps({"host": a.host, "ports": emu.ports, "frequency": emu.frequency,
-                                 "arm": type(arm).__name__, "kinematics": emu.kin.source}), flush=True)
+                                 "arm": type(arm).__name__}), flush=True)
 
     def state():
         with emu._lock:
             return {"actual_q": list(emu.actual_q), "target_q": [float(x) for x in emu.motion.q],
                     "time": arm.time, "runtime_state": emu.runtime_state, "safety_mode": emu.safety_mode,
                     "robot_mode": emu.robot_mode, "ticks": emu.ticks, "overruns": emu.overruns,
-                    "scripts": emu.scripts_received, "mode": emu.motion.mode,
+                    "scripts": emu.scripts_received, "mode": emu.motion.mode.value,
                     "protocol": emu.script_protocol.name if emu.script_protocol else None,
-                    "sessions": len(emu._sessions), "max_lateness": emu.max_lateness}
+                    "sessions": emu.clients, "max_lateness": emu.max_lateness}
 
     actions = {"protective_stop": emu.inject_protective_stop, "estop": emu.inject_emergency_stop,
                "release_estop": emu.release_emergency_stop, "drop": emu.drop_link, "stall": emu.stall,

@@ -14,6 +14,7 @@ import math
 import numpy as np
 
 from twin.analysis.oscillation import extremes, fit_damped_oscillation, period_from_signal
+from twin.errors import MeasurementError
 
 
 def measure_period(tilt: float, *, ab: float = 1.35, amplitude: float = math.radians(3.0),
@@ -29,7 +30,7 @@ def measure_period(tilt: float, *, ab: float = 1.35, amplitude: float = math.rad
     from twin.model.geometry import load_preset
     from twin.model.kinematics import euler_from_rotation
     from twin.sim.scene import Scene
-    from twin.sim.scene_config import SceneConfig
+    from twin.sim.scene_config import HolderKind, SceneConfig
     from twin.sim.imu import SimImu, SimImuConfig, quat_to_matrix
 
     if not (math.isfinite(tilt) and math.radians(5) <= tilt <= math.radians(85)):
@@ -50,34 +51,44 @@ def measure_period(tilt: float, *, ab: float = 1.35, amplitude: float = math.rad
     cfg = base.with_(**changes)
     model = RockingModel(obj, ab, hee, damping=cfg.damping)
     t3d = model.linearised_period()
+    model.linearised_damped()  # a damper at or above critical cannot rock: refuse before simulating
     with Scene(cfg) as scene:
         conf = scene.reset_rest([0.0, 0.0, hee + scene.rim_floor_offset], amplitude, 0.0)
-        imu = SimImu(SimImuConfig.ideal(seed=seed) if ideal_imu else SimImuConfig(seed=seed))
-        scene.attach_imu(imu)
+        sensor = SimImu(SimImuConfig.ideal(seed=seed) if ideal_imu else SimImuConfig(seed=seed))
+        imu = scene.attach_imu(sensor)  # read as a twin.robot.interfaces.Imu, after every step
+        samples = []
         duration = (cycles + 1.25) * t3d * 1.15
         max_rod_offset = 0.0
         n = int(round(duration / scene.time_step))
         st_t, st_phi = [], []
         for k in range(n):
             scene.step()
+            samples.extend(imu.samples())
             if k % 10 == 0:
                 max_rod_offset = max(max_rod_offset, scene.rod_offset_in_cage())
             st_t.append(scene.time)
             st_phi.append(scene.euler()[2])
-        samples = scene.imu_samples
+        imu.close()
         apex_drift = float(np.linalg.norm(scene.apex_world() - conf.apex))
         clearance = scene.cage_clearance
-    r_bs = imu.r_body_sensor
+    r_bs = sensor.r_body_sensor
     ts = np.array([s.t_host for s in samples])
     phis = np.array([euler_from_rotation(quat_to_matrix(s.quat) @ r_bs.T)[2] for s in samples])
     # the realistic IMU's fusion reads phi with an offset and a slow drift (its residual accelerometer offset
     # tilts the fused orientation; ~0.6 deg measured) while the damped swing shrinks towards it: fit a damped
     # oscillation with offset and drift to the whole record instead of timing zero crossings
-    _, used = period_from_signal(ts, phis - float(np.median(phis)), 3)
+    lin = model.linearised_damped()
+    try:
+        _, used = period_from_signal(ts, phis - float(np.median(phis)), 3)
+        state_period, _ = period_from_signal(np.array(st_t), np.array(st_phi), 3)
+    except MeasurementError as exc:
+        decay = lin["decay_per_rock"]
+        raise MeasurementError(
+            f"the swing dies out before 3 full cycles ({exc}): with damping {cfg.damping:g} N m s/rad the 3D model "
+            f"keeps {decay:.3f} of the amplitude per rock ({decay ** 6:.1e} after 3 cycles); use less damping "
+            f"(the scene's calibrated default keeps about 0.7 per rock) or a larger release amplitude") from None
     fit = fit_damped_oscillation(ts, phis, t3d)
     period = fit["period"]
-    state_period, _ = period_from_signal(np.array(st_t), np.array(st_phi), 3)
-    lin = model.linearised_damped()
     ext = np.abs(extremes(phis))
     ratios = ext[1:] / ext[:-1] if len(ext) > 1 else np.array([])
     return {
@@ -97,7 +108,7 @@ def measure_period(tilt: float, *, ab: float = 1.35, amplitude: float = math.rad
         "ab_m": ab,
         "hee_m": hee,
         "amplitude_deg": math.degrees(amplitude),
-        "holder": holder,
+        "holder": str(cfg.holder),
         "damping_Nms_per_rad": cfg.damping,
         "cycles": used,
         "imu_samples": len(samples),
@@ -105,7 +116,7 @@ def measure_period(tilt: float, *, ab: float = 1.35, amplitude: float = math.rad
         "decay_per_rock": float(np.mean(ratios[:4])) if len(ratios) else float("nan"),
         "decay_ratios": [round(float(v), 4) for v in ratios],
         "first_extremes_deg": [round(math.degrees(v), 4) for v in ext[:6]],
-        "max_rod_offset_m": max_rod_offset if holder == "cage" else 0.0,
+        "max_rod_offset_m": max_rod_offset if cfg.holder is HolderKind.CAGE else 0.0,
         "cage_clearance_m": clearance,
         "apex_drift_m": apex_drift,
         "preset": preset,

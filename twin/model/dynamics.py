@@ -42,7 +42,8 @@ import numpy as np
 from scipy import integrate
 
 from twin.model.geometry import ObjectPreset
-from twin.model.kinematics import ConeKinematics, angular_velocity_world, body_rotation
+from twin.errors import MeasurementError
+from twin.model.kinematics import ConeKinematics, angular_velocity_world, body_rotation, closed_form_tilt
 
 G = 9.81
 _CS = 1e-30  # complex-step size
@@ -226,7 +227,7 @@ class RockingModel:
         R, d, H = self.kin.R, self.kin.d, self.kin.H
         cphi, sphi = cmath.cos(phi), cmath.sin(phi)
         c = R - d * cphi
-        th = cmath.atan(c / H) + cmath.acos(h / cmath.sqrt(H * H + c * c))
+        th = closed_form_tilt(self.kin, phi, h, cmath)
         st, ct = cmath.sin(th), cmath.cos(th)
         u = H * st - c * ct
         r0, r1, r2_ = self._ab0 - R * cphi, self._ab1 + R * sphi, self._ab2
@@ -272,7 +273,9 @@ class RockingModel:
         wn2 = k / M0
         sigma = self.damping * kd0 / (2 * M0)
         if sigma * sigma >= wn2:
-            raise ValueError("the damper is at or above critical: no oscillation")
+            critical = 2 * M0 * math.sqrt(wn2) / kd0
+            raise MeasurementError(f"no oscillation: the damper {self.damping:g} N m s/rad is at or above critical "
+                                   f"({critical:.4g} N m s/rad at this tilt); use less damping")
         td = 2 * math.pi / math.sqrt(wn2 - sigma * sigma)
         return {"period": 2 * math.pi / math.sqrt(wn2), "damped_period": td, "sigma": sigma,
                 "decay_per_rock": math.exp(-sigma * td / 2)}
@@ -366,7 +369,7 @@ class RockingModel:
         h = A[2]
         cphi, sphi = cmath.cos(phi), cmath.sin(phi)
         c = R - d * cphi
-        th = cmath.atan(c / H) + cmath.acos(h / cmath.sqrt(H * H + c * c))
+        th = closed_form_tilt(self.kin, phi, h, cmath)
         st, ct = cmath.sin(th), cmath.cos(th)
         uu = H * st - c * ct
         vv = d * sphi

@@ -1,34 +1,38 @@
 """The rock-and-walk gait rule the controller follows and the gait prediction simulates (pure math).
 
 A *step* is one passive swing: the object leaves a turning point (rocking velocity zero) on one side and rocks
-through phi = 0 to the turning point on the other side, while the arm holds the apex A still. At the turning
-point that ends a step, the arm *relocates* A: it turns A about the vertical through the current contact G by the
+through phi = 0 to the turning point on the other side, while the arm holds the apex A still. At the zero that
+ends a step, the arm *relocates* A: it turns A about the vertical through the current contact G by the
 relocation angle Delta (the ICRA rule turns it by minus the step's swept angle; docs/sources.md s4), in the sense
 that walks the object forward, with a minimum-jerk profile over `move.duration`, starting `move.timing` seconds
-after the predicted zero (negative: before it).
+after the predicted zero.
 
-Amplitude. The *amplitude* of a step is |phi| at the zero that ends it: the instant the relocation is aimed at,
-where the IMU reads the object at rest and the arm is still. (During a relocation the object counter-rolls: the
-rim angle first moves outward, by about 0.6 Delta for a fast move -- docs/sources.md s10 --, so the turning point
-that starts the next swing lies beyond the amplitude of the step that ended; `release` angles are reported
-separately.)
+Amplitude. During a relocation the object counter-rolls: its rim angle moves further out, by about 0.6 Delta
+for a fast move (docs/sources.md s10), before it swings back. So on each side the object reaches the *arrival*
+a (|phi| at the zero the relocation is aimed at) and, if the move pushes it further out, the counter-roll's
+peak beyond it. The *amplitude* is the extreme of each side -- the largest |phi| between two sign changes of
+phi --, the oscillation's amplitude in the usual sense and the paper's arc BX at release (the angle the next
+passive swing starts from). For a slow move, or one that starts after the zero (the object already swinging
+back), the extreme is the arrival itself.
 
 Why the amplitude must be regulated. A relocation that walks forward pumps the rocking (the counter-roll lifts
-the object further from phi = 0 while it is at rest), the damping takes energy out, and for a fixed Delta the
-amplitude settles where the two balance. The step map of the 3D model with a moving apex
-(twin.model.prediction) is close to linear over the useful range,
+the object further from phi = 0 while it is near rest), the damping takes energy out, and for a fixed Delta the
+amplitude settles where the two balance. The regulator works on the arrivals, which the IMU reads with the
+object at rest and the arm still: the arrival map of the 3D model with a moving apex (twin.model.prediction),
+from the arrival a_k at zero k and the relocation Delta_k made there to the arrival at the next zero, is close
+to linear over the useful range,
 
-    A_{k+1} - A* = d (A_k - A*) + g (Delta_k - Delta*)   (A_k: amplitude of step k, Delta_k: the relocation
-                                                            that ends it, Delta*: the one that holds A*)
+    a_{k+1} - a* = d (a_k - a*) + g (Delta_k - Delta*)     ((a*, Delta*): the steady gait whose extremes are A*)
 
-with d about the free decay per rock and g the pumping per radian of relocation. The regulator inverts it
-(deadbeat feedforward) and adds an integral term on the amplitude error for what the model gets wrong:
+It is inverted (deadbeat feedforward, a fraction k_db of it), and an integral term on the measured extremes
+E_j (the amplitude itself) takes out what the model gets wrong:
 
-    Delta_k = clip(Delta* - d (A_k - A*) / g + k_i sum_j (A* - A_j), delta_min, delta_max).
+    Delta_k = clip(Delta* - k_db d (a_k - a*) / g + k_i sum_j (A* - E_j), delta_min, delta_max).
 
 Steering. Over a pair of steps the sideways motion cancels and the apex foot A' advances along the mean lean
-direction; a turn is added to the relocation that ends each pair (as the planner's `turn_per_pair`), either
-fixed or, towards a goal, proportional to the heading error and capped.
+direction; a turn per pair (as the planner's `turn_per_pair`: fixed, or proportional to the heading error
+towards a goal and capped) is added half to the relocation that ends the pair and half to the next one, so that
+each changes the pumping by half as much.
 
 Imports nothing from sim/ (and no pybullet).
 """
@@ -36,6 +40,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+from pathlib import Path
 
 import numpy as np
 
@@ -64,26 +69,44 @@ class MoveConfig:
     """How the apex is relocated. Seconds and radians."""
 
     path: str = "arc"  # "arc": about the vertical through the contact; "chord": the straight line to the same end
-    duration: float = 0.4  # s, minimum-jerk move
-    timing: float = 0.0  # s, move start relative to the predicted zero (negative: before it)
+    # s, minimum-jerk move. 0.8 s (measured in the twin at Table I row 1, docs/gait.md): a slower move pumps less
+    # per degree of relocation, so the regulator holds the amplitude with larger relocations (longer steps),
+    # and it keeps the joints under the default speed caps (a 0.4 s move with the relocation that holds 14 deg
+    # needs twice them)
+    duration: float = 0.8
+    # s, when the arm starts moving the apex after the predicted zero (>= 0: a lead pumps more and was slower
+    # in every measurement, and the step map is defined from the zero on). After the
+    # zero, into the early return swing, the counter-roll lifts the object less: 0.15 s lets the relocation that
+    # holds 14 deg grow from 10 to 16 deg (faster walking) at the cost of longer steps and higher joint speeds
+    timing: float = 0.0
+    # place the ring where the holding force presses the rod (twin.model.statics): the apex follows the path at
+    # the rod; without it the rod crosses the hole during fast moves and slides along its axis (AB drifts)
+    push_offset: bool = True
+    push_mass: float = 0.3  # kg, the part of the object's mass the apex accelerates (measured in the twin)
+    turn_tool: bool = False  # turn the tool with the whole relocation (not only with the steering turns)
 
     def __post_init__(self):
         if self.path not in PATHS:
             raise ValueError(f"gait move path must be one of {PATHS}, got {self.path!r}")
         _finite("move duration (s)", self.duration, 0.05, 2.0)
-        _finite("move timing (s)", self.timing, -1.0, 1.0)
+        _finite("move timing (s)", self.timing, 0.0, 1.0)
+        _finite("move push_mass (kg)", self.push_mass, 0.0, 10.0)
 
 
 @dataclass(frozen=True)
 class RegulatorConfig:
     """Amplitude regulation: inversion of the model's step map plus integral action."""
 
+    # fraction of the deadbeat feedback d/g the regulator applies (1: cancel an amplitude error in one step if
+    # the model's map were exact; the twin's gain is 10-20 % off it, so less is more robust)
+    deadbeat: float = 0.6
     integral: float = 0.3  # k_i, rad of relocation per rad of accumulated amplitude error
     delta_min: float = 0.0  # rad
     delta_max: float = math.radians(20.0)  # rad
     integral_limit: float = math.radians(6.0)  # |k_i sum e| is capped here (anti-windup), rad of relocation
 
     def __post_init__(self):
+        _finite("regulator deadbeat", self.deadbeat, 0.0, 1.5)
         _finite("regulator integral", self.integral, 0.0, 5.0)
         _finite("regulator delta_min (rad)", self.delta_min, 0.0, math.radians(40))
         _finite("regulator delta_max (rad)", self.delta_max, self.delta_min, math.radians(40))
@@ -97,7 +120,7 @@ class SteeringConfig:
     gain: float = 0.5  # turn per radian of heading error (goal or heading mode)
     # rad per pair: a turn tau makes the pair's two relocations differ by tau, which moves the amplitudes of the
     # following steps by about +-gain_of_the_step_map tau / 2 (0.56 tau at row 1): 3 deg keeps them within 1 deg
-    max_turn: float = math.radians(3.0)
+    max_turn: float = math.radians(3.0)  # the correction's cap (a fixed turn_per_pair comes on top)
     goal_tolerance: float = 0.05  # m: stop when A' is this close to the goal (or would overshoot it)
 
     def __post_init__(self):
@@ -126,6 +149,11 @@ class GaitConfig:
     steering: SteeringConfig = field(default_factory=SteeringConfig)
     lookahead_time: float = 0.03  # s, servo_j lookahead while walking (0.03..0.2)
     servo_gain: float = 1000.0  # servo_j gain while walking (100..2000)
+    # the speed caps the gait is planned for: the safety filter's (bridge.safety.SafetyConfig), a fraction of the
+    # UR10's joint speed maxima and a TCP speed; a gait that needs more says so here, and a live run refuses it
+    # unless the operator raises the robot's caps to match
+    speed_fraction: float = 0.25
+    tcp_speed_max: float = 0.5  # m/s
 
     def __post_init__(self):
         if self.kind not in KINDS:
@@ -150,11 +178,35 @@ class GaitConfig:
             object.__setattr__(self, "goal", (float(g[0]), float(g[1])))
         _finite("lookahead_time (s)", self.lookahead_time, 0.03, 0.2)
         _finite("servo_gain", self.servo_gain, 100.0, 2000.0)
+        _finite("speed_fraction", self.speed_fraction, 0.0, 1.0, open_lo=True)
+        _finite("tcp_speed_max (m/s)", self.tcp_speed_max, 0.0, 3.0, open_lo=True)
 
     def with_(self, **changes) -> "GaitConfig":
         import dataclasses
 
         return dataclasses.replace(self, **changes)
+
+
+GAIT_DIR = Path(__file__).resolve().parents[1] / "presets" / "gaits"
+
+
+def gait_names() -> list[str]:
+    return sorted(p.stem for p in GAIT_DIR.glob("*.toml"))
+
+
+def load_gait(name_or_path: str | Path) -> GaitConfig:
+    """A shipped gait by name (twin/presets/gaits/NAME.toml) or a gait TOML file."""
+    from twin.config import load_toml
+
+    p = Path(name_or_path)
+    if p.suffix != ".toml":
+        p = GAIT_DIR / f"{name_or_path}.toml"
+        if not p.exists():
+            raise ValueError(f"--gait {name_or_path!r}: no such gait; shipped gaits: {', '.join(gait_names())} "
+                             f"(or give a .toml file)")
+    elif not p.exists():
+        raise ValueError(f"--gait {name_or_path}: file not found")
+    return load_toml(GaitConfig, p)
 
 
 # ---- the relocation -------------------------------------------------------------------------------------------
@@ -195,31 +247,32 @@ def rotate_about(p, centre, angle: float) -> np.ndarray:
 # ---- amplitude regulation ---------------------------------------------------------------------------------------
 @dataclass(frozen=True)
 class StepMap:
-    """The one-step map linearised at an operating point (radians):
+    """The arrival map linearised at the steady gait (radians): the arrival a' at the next zero from the arrival
+    a at this one and the relocation Delta made here,
 
-        A_{k+1} = amplitude + decay (A_k - amplitude) + gain (Delta_k - delta),
+        a' = arrival + decay (a - arrival) + gain (Delta - delta),
 
-    where `delta` is the relocation that holds `amplitude` (twin.model.prediction.fit_step_map)."""
+    where (arrival, delta) is the steady gait whose extremes are `amplitude` (twin.model.prediction.fit_step_map;
+    for a slow move the extreme is the arrival itself, for a fast one at the zero the counter-roll's peak)."""
 
     decay: float
     gain: float
     amplitude: float
+    arrival: float
     delta: float
 
-    def next_amplitude(self, amplitude_now: float, delta: float) -> float:
-        return self.amplitude + self.decay * (amplitude_now - self.amplitude) + self.gain * (delta - self.delta)
+    def next_arrival(self, arrival: float, delta: float) -> float:
+        return self.arrival + self.decay * (arrival - self.arrival) + self.gain * (delta - self.delta)
 
-    def fixed_point(self, delta: float) -> float:
-        if self.decay >= 1:
-            return math.inf
-        return self.amplitude + self.gain * (delta - self.delta) / (1.0 - self.decay)
-
-    def delta_for(self, amplitude_now: float, amplitude_next: float) -> float:
-        return self.delta + (amplitude_next - self.amplitude - self.decay * (amplitude_now - self.amplitude)) / self.gain
+    def delta_for(self, arrival: float, next_arrival: float) -> float:
+        """The relocation that makes the next arrival `next_arrival` from `arrival`."""
+        return self.delta + (next_arrival - self.arrival - self.decay * (arrival - self.arrival)) / self.gain
 
 
 class AmplitudeRegulator:
-    """Chooses each relocation angle from the amplitude measured at the zero that ends the step (see module)."""
+    """Chooses each relocation angle at a zero (see the module docstring): the arrival map inverted at the
+    steady gait (deadbeat feedforward from the arrival measured at this zero, scaled by `deadbeat`) plus an
+    integral of the error of the measured extremes (the amplitude itself, which the map's model may get wrong)."""
 
     def __init__(self, target: float, step_map: StepMap, config: RegulatorConfig | None = None):
         self.target = float(target)
@@ -228,13 +281,17 @@ class AmplitudeRegulator:
         self.integral = 0.0  # k_i sum e, rad of relocation
         self.last_error = 0.0
 
-    def relocation(self, amplitude: float) -> float:
-        """Relocation angle magnitude (rad) for a step that ended at `amplitude` (rad)."""
+    def relocation(self, arrival: float, amplitude: float | None = None) -> float:
+        """Relocation angle magnitude (rad) at a zero with |phi| = arrival; `amplitude`: the measured extreme of
+        the last completed side, for the integral (None: no update)."""
         cfg = self.config
-        e = self.target - float(amplitude)
-        self.last_error = e
-        self.integral = max(-cfg.integral_limit, min(cfg.integral_limit, self.integral + cfg.integral * e))
-        delta = self.map.delta_for(amplitude, self.target) + self.integral
+        if amplitude is not None:
+            e = self.target - float(amplitude)
+            self.last_error = e
+            self.integral = max(-cfg.integral_limit, min(cfg.integral_limit, self.integral + cfg.integral * e))
+        m = self.map
+        delta = m.delta + cfg.deadbeat * (m.delta_for(arrival, m.arrival) - m.delta)
+        delta += self.integral
         return max(cfg.delta_min, min(cfg.delta_max, delta))
 
 
@@ -276,7 +333,7 @@ class Steering:
         if lean is None:
             return fixed
         err = wrap(want - lean)
-        return max(-cfg.max_turn, min(cfg.max_turn, cfg.gain * err + fixed))
+        return fixed + max(-cfg.max_turn, min(cfg.max_turn, cfg.gain * err))
 
     def arrived(self, apex_foot, pair_length: float) -> bool:
         """Goal mode: A' within tolerance of the goal, or nearer than half a pair (the next pair would overshoot)."""
@@ -286,5 +343,5 @@ class Steering:
         return dist <= max(self.config.goal_tolerance, 0.5 * pair_length)
 
 
-__all__ = ["AmplitudeRegulator", "GaitConfig", "MoveConfig", "RegulatorConfig", "Steering", "SteeringConfig",
+__all__ = ["GAIT_DIR", "gait_names", "load_gait", "AmplitudeRegulator", "GaitConfig", "MoveConfig", "RegulatorConfig", "Steering", "SteeringConfig",
            "StepMap", "forward_sense", "lean_direction", "mean_direction", "relocation_move", "rotate_about", "wrap"]

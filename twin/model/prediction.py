@@ -19,6 +19,7 @@ Imports nothing from sim/ (and no pybullet).
 """
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass
 
@@ -31,6 +32,9 @@ from twin.model.gait import (AmplitudeRegulator, GaitConfig, StepMap, Steering, 
 from twin.model.geometry import ObjectPreset, load_preset
 
 RTOL, ATOL = 1e-9, 1e-10
+#: the step-map fit differentiates one-step maps by finite differences of 0.5 deg: 1e-8 keeps their error
+#: below 1e-6 of the difference (checked against RTOL in tests/model/test_prediction.py) at a third of the cost
+FIT_RTOL, FIT_ATOL = 1e-8, 1e-9
 
 
 @dataclass(frozen=True)
@@ -44,7 +48,7 @@ class _Swing:
     """One integration segment of the moving-apex model with dense output."""
 
     def __init__(self, model: RockingModel, apex: ApexTrajectory, t0: float, y0, t1: float, *,
-                 stop_side: float | None = None):
+                 stop_side: float | None = None, rtol: float = RTOL, atol: float = ATOL):
         rhs = model.general_rhs(apex)
         events = None
         if stop_side is not None:
@@ -55,7 +59,7 @@ class _Swing:
             zero.terminal = True
             zero.direction = 1.0 if stop_side < 0 else -1.0
             events = [zero]
-        self.sol = integrate.solve_ivp(rhs, (t0, t1), list(y0), method="DOP853", rtol=RTOL, atol=ATOL,
+        self.sol = integrate.solve_ivp(rhs, (t0, t1), list(y0), method="DOP853", rtol=rtol, atol=atol,
                                        dense_output=True, events=events)
         if not self.sol.success:
             raise ArithmeticError(f"gait prediction: {self.sol.message}")
@@ -70,8 +74,9 @@ class _Swing:
 class PredictedStep:
     index: int
     t_zero: float  # s, the zero ending the step
-    amplitude: float  # rad, |phi| at that zero
-    release: float  # rad, largest |phi| on the release side after the previous relocation (or the start)
+    amplitude: float  # rad, the extreme |phi| of the side the step left (its start: the release, or the arrival
+    #                   before it or the counter-roll's peak beyond that)
+    arrival: float  # rad, |phi| at the zero ending it
     delta: float  # rad, magnitude of the relocation that ends the step (0 for the last)
     turn: float  # rad, turn added to it
     apex: np.ndarray  # (3,) apex held during the step
@@ -123,7 +128,8 @@ class PredictedGait:
                 "predicted_amplitude_deg_mean": math.degrees(float(np.mean(late))) if len(late) else math.nan,
                 "predicted_amplitude_deg_sd": math.degrees(float(np.std(late))) if len(late) else math.nan,
                 "step_map": {"decay": self.step_map.decay, "gain": self.step_map.gain,
-                             "amplitude_rad": self.step_map.amplitude, "delta_rad": self.step_map.delta},
+                             "amplitude_rad": self.step_map.amplitude, "arrival_rad": self.step_map.arrival,
+                             "delta_rad": self.step_map.delta},
                 "stopped_because": self.stopped_because}
 
 
@@ -133,53 +139,94 @@ def model_for(gait: GaitConfig, preset: ObjectPreset | str | None = None, dampin
 
 
 # ---- one step of the map ------------------------------------------------------------------------------------
-def _one_step(model: RockingModel, gait: GaitConfig, amplitude: float, delta: float) -> float:
-    """|phi| at the zero ending the next step, from a zero at -amplitude (at rest) relocated by delta."""
+def _one_step(model: RockingModel, gait: GaitConfig, arrival: float, delta: float, *, rtol: float = FIT_RTOL,
+              atol: float = FIT_ATOL) -> tuple[float, float]:
+    """From a zero at phi = -arrival (at rest), relocated by delta: (the extreme |phi| on this side -- the
+    arrival or the counter-roll's peak beyond it --, |phi| at the zero on the far side)."""
+    tol = {"rtol": rtol, "atol": atol}
     kin, h = model.kin, gait.hee
     apex = np.array([0.0, 0.0, h])
-    phi = -amplitude
+    phi = -arrival
     psi = kin.psi_for_lean(phi, h, 0.0)
-    t_zero, y_zero = 0.0, np.array([psi, phi, 0.0])
+    y_zero = np.array([psi, phi, 0.0])
     timing = gait.move.timing
-    if timing < 0:  # the state |timing| before the zero: integrate the held swing backwards
-        back = _Swing(model, FixedApex(tuple(apex)), 0.0, y_zero, timing)
-        t_start, y_start = timing, back.y(timing)
-    else:
-        t_start, y_start = 0.0, y_zero
-        if timing > 0:
-            fwd = _Swing(model, FixedApex(tuple(apex)), 0.0, y_zero, timing)
-            t_start, y_start = timing, fwd.y(timing)
+    t_start, y_start = 0.0, y_zero
+    if timing > 0:
+        wait = _Swing(model, FixedApex(tuple(apex)), 0.0, y_zero, timing, **tol)
+        t_start, y_start = timing, wait.y(timing)
     g = kin.configuration(apex, psi, phi).contact
     mv = relocation_move(apex, g[:2], forward_sense(kin, phi, h) * delta, t_start, gait.move)
     t_end = t_start + gait.move.duration
-    seg = _Swing(model, mv, t_start, y_start, t_end)
+    seg = _Swing(model, mv, t_start, y_start, t_end, **tol)
     after = mv(t_end + 1.0)[0]
-    rest = _Swing(model, FixedApex(tuple(after)), t_end, seg.y(t_end), t_end + 10.0, stop_side=-np.sign(phi))
-    # the turning point just after the move may still lie on the near side: the zero we want is on the far side
-    return abs(float(rest.y(rest.t_end)[1]))
+    rest = _Swing(model, FixedApex(tuple(after)), t_end, seg.y(t_end), t_end + 10.0, stop_side=-np.sign(phi), **tol)
+    extreme = max(arrival, _side_peak(seg, t_start, t_end, phi), _side_peak(rest, t_end, rest.t_end, phi))
+    return extreme, abs(float(rest.y(rest.t_end)[1]))
+
+
+def _side_peak(seg: "_Swing", t0: float, t1: float, side: float, n: int = 80) -> float:
+    """Largest |phi| on the side of `side` (same sign) over [t0, t1]."""
+    if t1 <= t0:
+        return 0.0
+    ph = seg.sol.sol(np.linspace(t0, t1, n))[1]
+    same = ph[np.sign(ph) == np.sign(side)]
+    return float(np.max(np.abs(same))) if same.size else 0.0
 
 
 def fit_step_map(model: RockingModel, gait: GaitConfig, *, d_amp: float = math.radians(0.5),
                  d_delta: float = math.radians(0.5)) -> StepMap:
-    """Linearise the one-step map at the operating point: Delta* holding A* = gait.rock (secant iterations),
-    then d = dF/dA and g = dF/dDelta there (central differences)."""
-    target = gait.rock
-    d0 = math.radians(6.0)
-    f0 = _one_step(model, gait, target, d0) - target
-    d1 = math.radians(9.0)
-    f1 = _one_step(model, gait, target, d1) - target
-    for _ in range(12):
-        if abs(f1) < 1e-6 or f1 == f0:
+    """The arrival map a' = F(a, Delta) linearised at the steady gait whose extremes are A* = gait.rock: the
+    arrival a* and relocation Delta* with F(a*, Delta*) = a* and the side's extreme there A* (nested secants),
+    then d = dF/da and g = dF/dDelta (central differences). Memoised: a pure function of the model's preset,
+    AB and damping and of the gait's geometry, amplitude and move."""
+    if model.hee is not None and abs(model.hee - gait.hee) > 1e-12:
+        raise ValueError(f"the model's hee ({model.hee} m) is not the gait's ({gait.hee} m)")
+    return _fit_cached(model.preset, float(model.ab), float(model.damping), float(model.g), gait.hee, gait.rock,
+                       gait.move, d_amp, d_delta)
+
+
+@functools.lru_cache(maxsize=64)
+def _fit_cached(preset: ObjectPreset, ab: float, damping: float, g: float, hee: float, rock: float, move,
+                d_amp: float, d_delta: float) -> StepMap:
+    model = RockingModel(preset, ab, hee, damping=damping, g=g)
+    gait = GaitConfig(ab=ab, hee=hee, rock=rock, move=move)
+    return _fit_step_map(model, gait, d_amp, d_delta)
+
+
+def _secant(f, x0: float, x1: float, lo: float, hi: float, tol: float = 1e-7, iters: int = 25) -> float:
+    f0, f1 = f(x0), f(x1)
+    for _ in range(iters):
+        if abs(f1) < tol or f1 == f0:
             break
-        d0, d1, f0 = d1, max(0.0, d1 - f1 * (d1 - d0) / (f1 - f0)), f1
-        f1 = _one_step(model, gait, target, d1) - target
-    ds = d1
-    gain = (_one_step(model, gait, target, ds + d_delta) - _one_step(model, gait, target, ds - d_delta)) / (2 * d_delta)
-    decay = (_one_step(model, gait, target + d_amp, ds) - _one_step(model, gait, target - d_amp, ds)) / (2 * d_amp)
+        x0, x1, f0 = x1, min(max(lo, x1 - f1 * (x1 - x0) / (f1 - f0)), hi), f1
+        f1 = f(x1)
+    return x1
+
+
+def _fit_step_map(model: RockingModel, gait: GaitConfig, d_amp: float, d_delta: float) -> StepMap:
+    target = gait.rock
+    cache: dict = {}
+
+    def steady_delta(a: float) -> float:  # the relocation that makes the arrival repeat
+        if a not in cache:
+            cache[a] = _secant(lambda d: _one_step(model, gait, a, d)[1] - a, math.radians(8.0),
+                               math.radians(11.0), 0.0, math.radians(40.0))
+        return cache[a]
+
+    def extreme_error(a: float) -> float:
+        return _one_step(model, gait, a, steady_delta(a))[0] - target
+
+    arrival = _secant(extreme_error, target, 0.9 * target, 0.2 * target, 1.5 * target, tol=1e-6)
+    delta = steady_delta(arrival)
+    gain = (_one_step(model, gait, arrival, delta + d_delta)[1]
+            - _one_step(model, gait, arrival, delta - d_delta)[1]) / (2 * d_delta)
+    decay = (_one_step(model, gait, arrival + d_amp, delta)[1]
+             - _one_step(model, gait, arrival - d_amp, delta)[1]) / (2 * d_amp)
     if not gain > 0:
         raise ValueError(f"the gait's relocation does not pump the rocking at {math.degrees(target):.1f} deg "
                          f"(step-map gain {gain:.3g}): no regulation possible with this move")
-    return StepMap(decay=float(decay), gain=float(gain), amplitude=float(target), delta=float(ds))
+    return StepMap(decay=float(decay), gain=float(gain), amplitude=float(target), arrival=float(arrival),
+                   delta=float(delta))
 
 
 # ---- the whole gait --------------------------------------------------------------------------------------------
@@ -210,10 +257,11 @@ def predict(gait: GaitConfig, *, preset: ObjectPreset | str | None = None, dampi
         traces_apex.append(np.array([apex_fn(tt)[0] for tt in ts]))
 
     steps: list[PredictedStep] = []
-    release = phi0
+    side_peak = abs(phi0)  # the extreme on the side the last zero was on (the release, for the first step)
     stopped = "steps"
     foot_history: list[np.ndarray] = []
     leans: list[float] = []
+    pending = 0.0
     for k in range(n_steps):
         held = FixedApex(tuple(apex))
         side = -1.0 if y[1] > 0 else 1.0  # the step ends on the other side
@@ -223,34 +271,35 @@ def predict(gait: GaitConfig, *, preset: ObjectPreset | str | None = None, dampi
             break
         tz = swing.t_end
         yz = swing.y(tz)
-        amp = abs(float(yz[1]))
+        arrival = abs(float(yz[1]))
+        # the extreme of the side just left (the arrival there or the counter-roll beyond it): step k's amplitude
+        amp = max(side_peak, _side_peak(swing, t, tz, -side))
         conf = kin.configuration(apex, float(yz[0]), float(yz[1]))
         last = k == n_steps - 1
         foot_history.append(apex[:2].copy())
         turn = 0.0
-        delta = 0.0 if last else reg.relocation(amp)
+        delta = 0.0 if last else reg.relocation(arrival, amp if k > 0 else None)
         leans.append(lean_direction(conf.contact, apex))
-        if not last and k % 2 == 1:
-            turn = steer.turn(apex, mean_direction(leans[-1], leans[-2]))
+        if not last and k % 2 == 1:  # the pair's turn, spread over this relocation and the next (as the controller)
+            tau = steer.turn(apex, mean_direction(leans[-1], leans[-2]))
+            turn, pending = 0.5 * tau, 0.5 * tau
+        elif not last and pending:
+            turn, pending = pending, 0.0
         if gait.goal is not None and k % 2 == 1 and len(foot_history) >= 3:
             pair = float(np.linalg.norm(foot_history[-1] - foot_history[-3]))
             if steer.arrived(apex, pair):
                 last = True
                 stopped = "goal"
-        steps.append(PredictedStep(index=k, t_zero=tz, amplitude=amp, release=release, delta=0.0 if last else delta,
+        steps.append(PredictedStep(index=k, t_zero=tz, amplitude=amp, arrival=arrival, delta=0.0 if last else delta,
                                    turn=0.0 if last else turn, apex=apex.copy(), contact=conf.contact))
+        record(swing, t, tz, held)
         if last:
-            record(swing, t, tz, held)
             break
-        timing = gait.move.timing
-        t_start = tz + timing
-        if timing <= 0:
-            record(swing, t, t_start, held)
-            y_start = swing.y(t_start) if t_start >= t else y
-            t_start = max(t_start, t)
-        else:
+        side_peak = arrival
+        t_start = tz + gait.move.timing
+        y_start = yz
+        if t_start > tz:
             wait = _Swing(model, held, tz, yz, t_start)
-            record(swing, t, tz, held)
             record(wait, tz, t_start, held)
             y_start = wait.y(t_start)
         sense = forward_sense(kin, float(yz[1]), h)
@@ -258,8 +307,7 @@ def predict(gait: GaitConfig, *, preset: ObjectPreset | str | None = None, dampi
         t_end = t_start + gait.move.duration
         seg = _Swing(model, mv, t_start, y_start, t_end)
         record(seg, t_start, t_end, mv)
-        ys = seg.sol.sol(np.linspace(t_start, t_end, 60))
-        release = float(np.max(np.abs(ys[1])))
+        side_peak = max(side_peak, _side_peak(seg, t_start, t_end, yz[1]))
         apex = np.array(mv(t_end + 1.0)[0], dtype=float)
         t, y = t_end, seg.y(t_end)
         if not (abs(y[1]) < kin.max_rocking_angle(h) and math.isfinite(y[1])):

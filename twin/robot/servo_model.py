@@ -54,13 +54,12 @@ from typing import Sequence
 import numpy as np
 
 from twin.config import load_toml
+from twin.model.ur10 import UR10
 from twin.robot.interfaces import CB3_PERIOD
 
 #: servoj parameter ranges the controller accepts (URScript manual)
 LOOKAHEAD_RANGE = (0.03, 0.2)  # s
 GAIN_RANGE = (100.0, 2000.0)
-#: UR10 joint speed maxima, rad/s, base..wrist3 (docs/sources.md s5): the servo's speed caps by default
-UR10_JOINT_SPEED_MAX = (2.094, 2.094, 3.14, 3.14, 3.14, 3.14)
 #: joint acceleration cap of the modelled servoj, rad/s^2 (an assumption: see the module docstring)
 SERVO_ACCEL_MAX = 40.0
 #: rad: "at the target" (rounding), where the speed towards the target must come to zero from both sides
@@ -110,7 +109,7 @@ class ServoConfig:
     lookahead_time: float = 0.1
     gain: float = 300.0
     period: float = CB3_PERIOD
-    speed_caps: tuple[float, ...] = UR10_JOINT_SPEED_MAX
+    speed_caps: tuple[float, ...] = UR10.qd_max  # the UR10's joint speed maxima, rad/s
     accel_max: float = SERVO_ACCEL_MAX
 
     def __post_init__(self):
@@ -264,7 +263,6 @@ __all__ = [
     "GAIN_RANGE",
     "LOOKAHEAD_RANGE",
     "SERVO_ACCEL_MAX",
-    "UR10_JOINT_SPEED_MAX",
     "ServoConfig",
     "ServoJ",
     "check_servo_parameters",

@@ -3,9 +3,12 @@
 A backend (bridge.pybullet_backend.PyBulletRobot, bridge.rtde.backend.RtdeRobot) implements
 
     period                 control period, s
+    clock                  the robot's time (twin.robot.clock: wall time live, simulation time on the twin)
     sync() -> RobotState   block one period, return the state (raise a RobotError when the robot cannot move)
-    servo_j(q, ...)        the joint target for the coming period (through the safety filter)
-    stop(), close()
+    servo_j(q, *, lookahead_time=None, gain=None)
+                           the joint target for the coming period (through the safety filter); None keeps
+                           the backend's current lookahead_time / gain (twin.robot.interfaces.Robot)
+    stop(), close()        after close(), `check_open` makes every other call raise RobotClosed
 
 and optionally `check_target(q)` (static safety checks of a move's goal before the move starts) and
 `joint_speed_caps` (per-joint caps, rad/s, that a move's profile must respect).
@@ -17,7 +20,7 @@ solution) is computed and checked before anything moves. Both give up with Robot
 seconds of robot time (counted in periods, so a simulation and the real clock behave alike). Any RobotError in
 between stops the arm (best effort) and propagates unchanged.
 
-Pure: imports no pybullet (the kinematics default to twin.model.ur10, imported when first needed).
+Pure: imports no pybullet. The kinematics and the default speed caps are twin.model.ur10's (the UR10's one source).
 """
 from __future__ import annotations
 
@@ -27,11 +30,9 @@ from typing import Any, Sequence
 
 import numpy as np
 
-from twin.robot.interfaces import RobotError, RobotState, RobotTimeout, SafetyViolation
+from twin.model import ur10, ur10_fast
+from twin.robot.interfaces import Clock, RobotClosed, RobotError, RobotState, RobotTimeout, SafetyViolation
 from twin.robot.trajectory import JointTrajectory, LineTrajectory, joint_path_for_line, positive_number
-
-#: UR10 joint speed maxima, rad/s (docs/sources.md s5); the default caps if a backend gives none.
-UR10_JOINT_SPEED_MAX = (2.094, 2.094, 3.14, 3.14, 3.14, 3.14)
 
 
 class UnreachableMove(SafetyViolation, ValueError):
@@ -42,8 +43,11 @@ class StreamingRobot(abc.ABC):
     """Base class: subclasses supply the streaming primitives, this class the blocking moves."""
 
     period: float
-    #: per-joint speed caps the move profiles respect, rad/s (backends set it from their safety config)
-    joint_speed_caps: tuple[float, ...] = UR10_JOINT_SPEED_MAX
+    #: the robot's time (set by the backend)
+    clock: Clock
+    #: per-joint speed caps the move profiles respect, rad/s (backends set it from their safety config; if one
+    #: gives none, the UR10's joint speed maxima, twin.model.ur10.UR10.qd_max)
+    joint_speed_caps: tuple[float, ...] = ur10.UR10.qd_max
     #: TCP speed cap the joint moves respect (m/s; None: none); backends set it from their safety config
     tcp_speed_cap: float | None = None
     #: a move has arrived when every joint is within this of the goal (rad) ...
@@ -56,13 +60,16 @@ class StreamingRobot(abc.ABC):
     plan_speed_margin: float = 0.98
 
     _kinematics: Any = None
+    _closed: bool = False
 
     # ---- streaming primitives (the backend's) -------------------------------------------------------------
     @abc.abstractmethod
     def sync(self) -> RobotState: ...
 
     @abc.abstractmethod
-    def servo_j(self, q: Sequence[float], *, lookahead_time: float = 0.1, gain: float = 300.0) -> None: ...
+    def servo_j(
+        self, q: Sequence[float], *, lookahead_time: float | None = None, gain: float | None = None
+    ) -> None: ...
 
     @abc.abstractmethod
     def stop(self) -> None: ...
@@ -73,14 +80,23 @@ class StreamingRobot(abc.ABC):
     def check_target(self, q: Sequence[float]) -> None:
         """Static checks of a goal (joint limits, workspace); the backends route this to their safety filter."""
 
+    @property
+    def closed(self) -> bool:
+        return self._closed
+
+    def check_open(self, what: str) -> None:
+        """RobotClosed (a RobotError) once the robot is closed: `what` names the call refused."""
+        if self._closed:
+            raise RobotClosed(f"{what}: the robot is closed")
+
     # ---- kinematics ---------------------------------------------------------------------------------------
     @property
     def kinematics(self):
-        """An object with fk(q) -> 4x4, ik_nearest(T, q_ref) -> q, pose_to_matrix(x, y, z, rx, ry, rz) -> 4x4."""
+        """An object with fk(q) -> 4x4, ik_nearest(T, q_ref) -> q, pose_to_matrix(x, y, z, rx, ry, rz) -> 4x4
+        (default: twin.model.ur10_fast, the UR10's closed forms in plain floats, equal to twin.model.ur10's to
+        1e-12 and about ten times cheaper on one configuration)."""
         if self._kinematics is None:
-            from twin.model import ur10
-
-            self._kinematics = ur10
+            self._kinematics = ur10_fast
         return self._kinematics
 
     @kinematics.setter
@@ -157,6 +173,7 @@ class StreamingRobot(abc.ABC):
 
         Every joint is also kept under `joint_speed_caps`. Returns the state once the arm has settled.
         """
+        self.check_open("move_j")
         speed = positive_number("speed", speed)
         accel = positive_number("accel", accel)
         goal = np.asarray(q, dtype=float).reshape(-1)
@@ -233,6 +250,7 @@ class StreamingRobot(abc.ABC):
         timeout: float | None = None,
     ) -> RobotState:
         """Move the TCP on a straight line to pose (x, y, z, rx, ry, rz) in the base frame, speed m/s, accel m/s^2."""
+        self.check_open("move_l")
         p = np.asarray(pose, dtype=float).reshape(-1)
         if p.shape != (6,) or not np.all(np.isfinite(p)):
             raise ValueError(f"pose must be 6 finite numbers (x, y, z, rx, ry, rz), got {list(pose)!r}")
@@ -248,4 +266,4 @@ class StreamingRobot(abc.ABC):
         return self.stream(path, goal, self._timeout(line.duration, timeout), "move_l")
 
 
-__all__ = ["StreamingRobot", "UnreachableMove", "UR10_JOINT_SPEED_MAX"]
+__all__ = ["StreamingRobot", "UnreachableMove"]
