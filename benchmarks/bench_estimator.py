@@ -363,11 +363,82 @@ def cost(seeds, quick: bool) -> None:
               f"{RockingEstimator(cfgs[name], MOUNT).nx}")
 
 
+# ---- the README's hardware-free session ---------------------------------------------------------------------------
+SESSION_MOUNT_RPY_DEG = (10.0, -20.0, 35.0)
+
+
+def stream(motion, duration: float, imu_cfg: SimImuConfig, feed: float = 200.0):
+    """(samples, truth t, truth phi) of `motion` fed to SimImu at `feed` Hz, offline (what `rockwalk imu-emulate`
+    streams in real time; its default --feed-hz is 200)."""
+    imu = SimImu(imu_cfg)
+    out, ts, ph = [], [], []
+    for k in range(int(duration * feed) + 1):
+        t = k / feed
+        out.extend(imu.update(t, *motion(t)))
+        ts.append(t)
+        ph.append(_motion_phi(motion))
+    return out, np.array(ts), np.array(ph)
+
+
+def _motion_phi(motion) -> float:
+    """phi of a ModelMotion (or of the one a RestThenRelease wraps: at its zero crossing during the rest)."""
+    return float(getattr(motion, "motion", motion).state()[1])
+
+
+def session(seed: int, duration: float, cfg: EstimatorConfig, *, rest: float = 6.0):
+    """The README session offline: imu-emulate --mount-rpy-deg 10 -20 35 --rest-s 6 (the model, loss-free at 14
+    deg, the realistic SimImu, latency 10 ms), calibrate-mount (rest 3 s, then 6 s of rocking from the push), then
+    estimate on a fresh stream for `duration` s of rocking. Returns (calibration, estimates, truth t, truth phi,
+    truth theta at the extremes (rad), estimated theta at the estimated extremes (rad), their t_state)."""
+    from bridge.imu_stream import RestThenRelease
+    from twin.estimation.mount import calibrate_mount
+    from twin.model.motion import default_row1_motion
+
+    mount = MountConfig.from_rpy(*(math.radians(x) for x in SESSION_MOUNT_RPY_DEG))
+    imu_cfg = SimImuConfig(seed=seed, latency=0.010, mount_quat=mount.quat)
+    cal_samples, _, _ = stream(RestThenRelease(default_row1_motion(), rest), rest + 6.5, imu_cfg)
+    still = [s for s in cal_samples if s.t_device < 3.0]
+    rock = [s for s in cal_samples if rest <= s.t_device < rest + 6.0]
+    motion = default_row1_motion()
+    kin, hee = motion.model.kin, motion.model.hee
+    cal = calibrate_mount(still, rock, kin, hee)
+    samples, t, phi = stream(RestThenRelease(motion, rest), rest + duration, replace(imu_cfg, seed=seed + 1))
+    t = t - rest  # the truth's phi is the motion's own (t0 + t - rest); before the release, 0
+    est = RockingEstimator(replace(cfg, sample_delay=imu_cfg.mean_state_delay), cal.mount)
+    ests = [e for e in (est.update(s) for s in samples) if e is not None]
+    ts = np.array([e.t_state for e in ests])
+    w = np.array([e.phi_dot for e in ests])
+    ext = [i for i in range(1, len(ests)) if ts[i] > rest + 1.0 and w[i - 1] * w[i] < 0]
+    th_est = np.array([ests[i].theta for i in ext])
+    th_true = np.array([kin.tilt(math.copysign(math.radians(14.0), ests[i].phi), hee) for i in ext])
+    return cal, ests, th_true, th_est, ts[ext]
+
+
+def session_part(seeds, quick: bool) -> None:
+    dur = 20.0 if quick else 60.0
+    print(f"\n== README session offline (mount rpy {SESSION_MOUNT_RPY_DEG} deg, loss-free 14 deg, {dur:.0f} s of "
+          f"rocking after calibrate-mount): theta at the estimated extremes, estimated - true (tilt(14 deg, hee)), "
+          f"phi extremes")
+    for name, cfg in (("v2 (fixed, markov)", EstimatorConfig(**V2)), ("v3 (defaults)", EstimatorConfig())):
+        for seed in seeds:
+            cal, ests, th_true, th_est, te = session(seed, dur, cfg)
+            err = np.degrees(th_est - th_true)
+            n = len(err)
+            first, last = err[: max(1, n // 6)].mean(), err[-max(1, n // 6):].mean()
+            slope = np.polyfit(te, err, 1)[0] * 60.0 if n > 2 else math.nan
+            ph = np.array([e.phi for e in ests])
+            print(f"  {name:20s} seed {seed}: mount error {math.degrees(cal.axis_residual):.2f} deg resid; theta err "
+                  f"mean {err.mean():+.3f} max |{np.abs(err).max():.3f}| deg, first / last sixth {first:+.3f} / "
+                  f"{last:+.3f}, drift {slope:+.3f} deg/min; phi extremes {math.degrees(ph.min()):+.2f} / "
+                  f"{math.degrees(ph.max()):+.2f} deg (true +-14)", flush=True)
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--seeds", type=int, default=4, help="evaluation seeds per case (tuning uses other seeds)")
     ap.add_argument("--quick", action="store_true", help="shorter runs")
-    ap.add_argument("--part", nargs="*", default=["effects", "grid", "cost"], choices=["effects", "grid", "cost"])
+    ap.add_argument("--part", nargs="*", default=["effects", "grid", "session", "cost"],
+                    choices=["effects", "grid", "session", "cost"])
     ap.add_argument("--variants", nargs="*", default=list(VARIANTS), choices=list(VARIANTS))
     args = ap.parse_args(argv)
     if args.seeds < 1:
@@ -377,6 +448,8 @@ def main(argv=None) -> int:
         effects(seeds, args.quick, args.variants)
     if "grid" in args.part:
         grid(seeds, args.quick)
+    if "session" in args.part:
+        session_part(seeds[:2], args.quick)
     if "cost" in args.part:
         cost(seeds, args.quick)
     return 0

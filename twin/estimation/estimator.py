@@ -25,8 +25,8 @@ Measurements (one sample: z = [theta_m, phi_m, gyro_x, gyro_y, gyro_z]):
                (never the body gyro components used as Euler rates).
 Robustness: the angle pair and the gyro triple are gated separately on their normalised innovation squared
 (chi-square thresholds `gate_angles`, `gate_gyro`); a rejected group is left out of that update and counted.
-After `max_rejects` consecutive rejections of the angles the filter re-initialises from the measurement
-(counted). Samples with non-finite fields, a non-increasing t_device, or a gap longer than `max_gap` are
+After `max_rejects` consecutive rejections of the angles, or of the gyro (the rates jumped: a push, a knock), the
+filter re-initialises from the measurement (counted; the rates from that sample's gyro). Samples with non-finite fields, a non-increasing t_device, or a gap longer than `max_gap` are
 handled (skipped, skipped, re-initialisation) and counted; missing samples (sequence gaps) simply lengthen dt.
 
 Speed: filterpy's UnscentedKalmanFilter evaluates fx and hx one sigma point at a time in Python (~190 us per
@@ -120,7 +120,7 @@ class EstimatorConfig:
     bias_walk: float = math.radians(0.01)  # rad/s/sqrt(s)
     gate_angles: float = 18.4  # NIS threshold, 2 dof (chi-square, p = 1e-4)
     gate_gyro: float = 21.1  # NIS threshold, 3 dof (chi-square, p = 1e-4)
-    max_rejects: int = 10  # consecutive angle rejections before re-initialising
+    max_rejects: int = 10  # consecutive angle (or gyro) rejections before re-initialising
     max_gap: float = 0.5  # s of t_device without samples before re-initialising
     max_substep: float = 0.01  # s, process-model sub-step
     table_step: float = 5e-4  # rad, phi grid of the tabulated dynamics
@@ -361,6 +361,7 @@ class RockingEstimator:
         self._t: float | None = None
         self._seq: int | None = None
         self._rejects = 0
+        self._gyro_rejects = 0
         self.last_nis = (0.0, 0.0)
         self._moving = False  # the moving mode (the controller's flag, extended by move_settle)
         self._apex_flag = False
@@ -673,6 +674,7 @@ class RockingEstimator:
         self.ukf.sigmas_f = self.ukf.points_fn.sigma_points(x, P)
         self._t = t
         self._rejects = 0
+        self._gyro_rejects = 0
         self._learn_from = t + cfg.learn_start
 
     def reset(self) -> None:
@@ -827,14 +829,12 @@ class RockingEstimator:
                 self.ukf.predict(dt=dt)
                 self._t = t
                 used = self._update(z)
-                if used[0]:
-                    self._rejects = 0
-                else:
-                    self._rejects += 1
-                    if self._rejects >= cfg.max_rejects:
-                        self._initialise(z, t)
-                        st.resets += 1
-                        reset = True
+                self._rejects = 0 if used[0] else self._rejects + 1
+                self._gyro_rejects = 0 if used[1] else self._gyro_rejects + 1
+                if self._rejects >= cfg.max_rejects or self._gyro_rejects >= cfg.max_rejects:
+                    self._initialise(z, t)
+                    st.resets += 1
+                    reset = True
         st.updates += 1
         x, P = self.ukf.x, self.ukf.P
         if self.ik is not None:

@@ -15,8 +15,9 @@ known transport `latency` of that fastest path; the forecast starts from the ins
 est.t_state = t_device - the estimator's sample_delay (mean sample age + gyro filter delay), so a sample's state is
 dated to the physical instant it describes. The event
 fires on the first sample whose host arrival is within `lead` of the forecast zero; it carries the forecast
-(host time, and phi at the zero), so a scheduler can aim the relocation at it exactly. One event per swing; if
-the velocity changes sign before an event fired, a late event is emitted (counted).
+(host time, and phi at the zero), so a scheduler can aim the relocation at it exactly. One event per swing, armed
+on the swing's outward half (phi and phi_dot of one sign, |phi_dot| > min_speed); if the velocity changes sign
+before an event fired, a late event is emitted (counted).
 
 `ThresholdTrigger` is the baseline: |gyro - bias| falls below `threshold` after having exceeded `arm` in the
 swing; its event is the sample's host arrival time (what a host knows when it sees the sample). The bias comes
@@ -174,7 +175,10 @@ class ZeroVelocityPredictor:
             self.late += 1
             self.fired += 1
             self._done, self._armed = self._armed, 0
-        fast = abs(w) > cfg.min_speed
+        # a swing is armed only on its outward half (phi and phi_dot of one sign): a free rocking's zero lies at an
+        # extreme, never on the inward half, so a wobble of phi_dot through 0 there (the counter-roll of a
+        # relocation right after a zero) neither starts a new swing nor reports a late zero on the side just done
+        fast = abs(w) > cfg.min_speed and phi * w > 0
         if self._done and sign != self._done and fast:
             self._done = 0  # a new swing has begun
         if not self._armed and not self._done and fast:
@@ -344,7 +348,7 @@ def tune_threshold(runs: Sequence[LabelledRun], thresholds: Sequence[float], *, 
     for thr in thresholds:
         if thr >= arm:
             continue
-        evs_all, zs, amps, errs = [], [], [], []
+        errs = []
         ok = True
         for run in runs:
             b = tuple(bias_of(run)) if bias_of else (0.0, 0.0, 0.0)
