@@ -402,7 +402,8 @@ def session(seed: int, duration: float, cfg: EstimatorConfig, *, rest: float = 6
     motion = default_row1_motion()
     kin, hee = motion.model.kin, motion.model.hee
     cal = calibrate_mount(still, rock, kin, hee)
-    samples, t, phi = stream(RestThenRelease(motion, rest), rest + duration, replace(imu_cfg, seed=seed + 1))
+    # the same stream again: imu-emulate --tcp gives each client a fresh SimImu of the same seed (same offsets)
+    samples, t, phi = stream(RestThenRelease(motion, rest), rest + duration, imu_cfg)
     t = t - rest  # the truth's phi is the motion's own (t0 + t - rest); before the release, 0
     est = RockingEstimator(replace(cfg, sample_delay=imu_cfg.mean_state_delay), cal.mount)
     ests = [e for e in (est.update(s) for s in samples) if e is not None]

@@ -25,8 +25,9 @@ Measurements (one sample: z = [theta_m, phi_m, gyro_x, gyro_y, gyro_z]):
                (never the body gyro components used as Euler rates).
 Robustness: the angle pair and the gyro triple are gated separately on their normalised innovation squared
 (chi-square thresholds `gate_angles`, `gate_gyro`); a rejected group is left out of that update and counted.
-After `max_rejects` consecutive rejections of the angles, or of the gyro (the rates jumped: a push, a knock), the
-filter re-initialises from the measurement (counted; the rates from that sample's gyro). Samples with non-finite fields, a non-increasing t_device, or a gap longer than `max_gap` are
+After `max_rejects` consecutive rejections of the angles, or of the gyro with a residual beyond `jump_rate` and
+`jump_fraction` of the measured rate (the rates jumped: a push, a knock), the filter re-initialises from the
+measurement (counted; the rates from that sample's gyro). Samples with non-finite fields, a non-increasing t_device, or a gap longer than `max_gap` are
 handled (skipped, skipped, re-initialisation) and counted; missing samples (sequence gaps) simply lengthen dt.
 
 Speed: filterpy's UnscentedKalmanFilter evaluates fx and hx one sigma point at a time in Python (~190 us per
@@ -120,7 +121,9 @@ class EstimatorConfig:
     bias_walk: float = math.radians(0.01)  # rad/s/sqrt(s)
     gate_angles: float = 18.4  # NIS threshold, 2 dof (chi-square, p = 1e-4)
     gate_gyro: float = 21.1  # NIS threshold, 3 dof (chi-square, p = 1e-4)
-    max_rejects: int = 10  # consecutive angle (or gyro) rejections before re-initialising
+    max_rejects: int = 10  # consecutive angle rejections (or gyro jumps) before re-initialising
+    jump_rate: float = math.radians(5.0)  # rad/s: a rejected gyro is a jump of the rates if its residual exceeds this
+    jump_fraction: float = 0.25  # ... and this fraction of the measured rate
     max_gap: float = 0.5  # s of t_device without samples before re-initialising
     max_substep: float = 0.01  # s, process-model sub-step
     table_step: float = 5e-4  # rad, phi grid of the tabulated dynamics
@@ -139,7 +142,7 @@ class EstimatorConfig:
                 raise ValueError(f"estimator {name} must be a positive number, got {v!r}")
         for name in ("damping", "tilt_noise", "rate_dev_sd", "rate_dev_sd_moving", "accel_noise_moving",
                      "angle_noise_moving", "bias_walk", "sigma_beta",
-                     "sample_delay", "sample_age_sd", "tilt_error_sd", "stiffness_sd0", "tilt_anchor_tau", "tilt_dev_sd",
+                     "sample_delay", "sample_age_sd", "tilt_error_sd", "stiffness_sd0", "jump_rate", "jump_fraction", "tilt_anchor_tau", "tilt_dev_sd",
                      "move_settle", "gyro_noise_moving", "learn_settle",
                      "fusion_gain_sd0", "fusion_gain_walk", "gyro_scale_sd", "learn_start",
                      "stiffness_walk", "damping_sd0", "damping_walk"):
@@ -362,6 +365,7 @@ class RockingEstimator:
         self._seq: int | None = None
         self._rejects = 0
         self._gyro_rejects = 0
+        self._jump = False
         self.last_nis = (0.0, 0.0)
         self._moving = False  # the moving mode (the controller's flag, extended by move_settle)
         self._apex_flag = False
@@ -641,6 +645,10 @@ class RockingEstimator:
         if self.ig is not None:  # the angles less the replica's error (times the gain it has, or its prior 1)
             g0 = self._gain[0] if self._gain is not None else 1.0
             theta, phi = theta - g0 * self._rep_err[0], phi - g0 * self._rep_err[1]
+        theta_m = theta
+        anchor = cfg.tilt_anchor_tau > 0
+        if anchor:  # theta is the rim-on-floor tilt at phi (within tilt_dev_sd); the rest is the fused tilt's error
+            theta = float(self._tilt(np.array([phi]))[0])
         b0 = np.array(self.mount.gyro_bias) if self.mount.gyro_bias is not None else np.zeros(3)
         kth, kps = (float(v[0]) for v in self._coupling(np.array([phi]), np.array([theta])))
         sth, cth, sph, cph = math.sin(theta), math.cos(theta), math.sin(phi), math.cos(phi)
@@ -652,11 +660,13 @@ class RockingEstimator:
         bsd = cfg.bias_sd0 if self.mount.gyro_bias is None else min(cfg.bias_sd0, math.radians(0.05))
         ang2 = cfg.angle_noise ** 2 + cfg.tilt_error_sd ** 2
         P = np.zeros((self.nx, self.nx))
-        P[:NX, :NX] = np.diag([ang2, (2 * bsd + cfg.gyro_noise) ** 2, ang2,
+        P[:NX, :NX] = np.diag([ang2, (2 * bsd + cfg.gyro_noise) ** 2, cfg.tilt_dev_sd ** 2 if anchor else ang2,
                                cfg.rate_dev_sd ** 2 + (2 * bsd) ** 2, cfg.rate_dev_sd ** 2 + (2 * bsd) ** 2,
                                bsd ** 2, bsd ** 2, bsd ** 2])
         if self.ie is not None:
             P[self.ie, self.ie] = P[self.ie + 1, self.ie + 1] = cfg.tilt_error_sd ** 2
+            if anchor:
+                x[self.ie] = theta_m - theta
         if self.ig is not None:
             g, vg = self._gain if self._gain is not None else (1.0, cfg.fusion_gain_sd0 ** 2)
             x[self.ig], P[self.ig, self.ig] = g, vg
@@ -725,6 +735,10 @@ class RockingEstimator:
         nis_g = float(yg @ sol) if info == 0 else math.inf
         self.last_nis = (nis_a, nis_g)
         use_a, use_g = nis_a <= cfg.gate_angles, (nis_g <= cfg.gate_gyro) or (self._moving and math.isfinite(nis_g))
+        # a jump of the rates (a push, a knock): the gyro off the prediction by more than jump_fraction of the rate
+        # it measures and jump_rate (a mount or scale error makes a residual proportional to the rate, a few %)
+        om = z[2:] - ukf.x[5:8]
+        self._jump = (not use_g) and float(yg @ yg) > max(cfg.jump_rate ** 2, cfg.jump_fraction ** 2 * float(om @ om))
         if not use_a:
             self.stats.rejected_angles += 1
         if not use_g:
@@ -830,7 +844,7 @@ class RockingEstimator:
                 self._t = t
                 used = self._update(z)
                 self._rejects = 0 if used[0] else self._rejects + 1
-                self._gyro_rejects = 0 if used[1] else self._gyro_rejects + 1
+                self._gyro_rejects = self._gyro_rejects + 1 if self._jump else 0
                 if self._rejects >= cfg.max_rejects or self._gyro_rejects >= cfg.max_rejects:
                     self._initialise(z, t)
                     st.resets += 1
