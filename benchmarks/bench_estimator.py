@@ -264,7 +264,7 @@ def walk_errors(runs, est_cfg, skip: int = 3):
     return np.array(terr), np.array(aerr), math.degrees(float(np.sqrt(np.mean(np.concatenate(pe) ** 2))))
 
 
-def grid(seeds, quick: bool) -> None:
+def grid(seeds, quick: bool, periods=GRID_PERIOD, dampings=GRID_DAMPING) -> None:
     fixed, adaptive = EstimatorConfig(adapt=False), EstimatorConfig()
     dur, steps = (12.0, 10) if quick else (16.0, 16)
     n_walk = max(1, len(seeds) // 2) if not quick else 1
@@ -274,9 +274,9 @@ def grid(seeds, quick: bool) -> None:
           f"{'n':>3s} | {'walk: timing fixed':>18s} {'timing adapt':>14s} {'amp err fixed/adapt':>20s} {'held phi RMS':>13s}"
           f" {'n':>3s} | learnt k, c (walk)")
     worst = {"phi": 0.0, "mean": 0.0, "sd": 0.0, "wmean": 0.0, "wsd": 0.0, "amp": 0.0}
-    for p in GRID_PERIOD:
+    for p in periods:
         pre = preset_with_period(1.0 + p)
-        for cm in GRID_DAMPING:
+        for cm in dampings:
             truth = RockingModel(pre, AB, HEE, damping=MODEL_DAMPING * cm)
             runs = [simulate_run(truth, math.radians(20.0), dur, imu_config=SimImuConfig(
                 seed=s, mount_quat=MOUNT.quat, mount_position=MOUNT_POS)) for s in seeds]
@@ -441,6 +441,10 @@ def main(argv=None) -> int:
     ap.add_argument("--part", nargs="*", default=["effects", "grid", "session", "cost"],
                     choices=["effects", "grid", "session", "cost"])
     ap.add_argument("--variants", nargs="*", default=list(VARIANTS), choices=list(VARIANTS))
+    ap.add_argument("--periods", nargs="*", type=float, default=list(GRID_PERIOD),
+                    help="grid: the truth's period offsets (fractions, e.g. -0.1 0.05)")
+    ap.add_argument("--dampings", nargs="*", type=float, default=list(GRID_DAMPING),
+                    help="grid: the truth's damping as multiples of the model's")
     args = ap.parse_args(argv)
     if args.seeds < 1:
         raise SystemExit("--seeds must be >= 1")
@@ -448,7 +452,7 @@ def main(argv=None) -> int:
     if "effects" in args.part:
         effects(seeds, args.quick, args.variants)
     if "grid" in args.part:
-        grid(seeds, args.quick)
+        grid(seeds, args.quick, args.periods, args.dampings)
     if "session" in args.part:
         session_part(seeds[:2], args.quick)
     if "cost" in args.part:

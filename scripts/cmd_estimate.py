@@ -1,11 +1,12 @@
 """`rockwalk estimate`: live rocking-state estimates and zero-velocity events from an IMU stream.
 
     rockwalk estimate --imu URL [--mount FILE.toml | --mount-rpy-deg R P Y] [--ab M --hee M]
-                      [--jsonl FILE] [--duration S] [--lead S] [--latency S] [--damping C]
+                      [--jsonl FILE] [--duration S] [--lead S] [--latency S] [--damping C] [--fixed-model]
 
 URL is anything pyserial opens: a device (/dev/ttyACM0), socket://127.0.0.1:PORT (as served by
 `rockwalk imu-emulate --tcp PORT`), loop://. One JSON line per sample ({"type": "estimate", ...}: phi, phi_dot,
-theta, theta_dot, psi_dot in rad and rad/s, the gyro bias, sds, time stamps) and one per zero-velocity event
+theta, theta_dot, psi_dot in rad and rad/s, the gyro bias, sds, time stamps; the rocking stiffness scale, damping
+and period the filter has learnt online, unless --fixed-model) and one per zero-velocity event
 ({"type": "event", ...}) on stdout and, with --jsonl, in FILE (flushed after every line, so the log survives
 Ctrl-C). A summary of the counters goes to stderr at the end.
 """
@@ -37,6 +38,8 @@ def add_arguments(p) -> None:
     p.add_argument("--preset", default="cad_1p04kg", help="object preset name or TOML path")
     p.add_argument("--damping", type=float, default=None, metavar="C",
                    help="viscous damping about A-G, N m s/rad (default: the estimator's)")
+    p.add_argument("--fixed-model", action="store_true",
+                   help="keep the model's stiffness and the damping fixed (no online adaptation; for comparison)")
     p.add_argument("--estimator-config", metavar="FILE.toml", type=v.in_file("estimator config"),
                    help="estimator settings ([estimator] table)")
     p.add_argument("--lead", type=float, default=0.05, metavar="S", help="fire events this long before the zero, s")
@@ -92,6 +95,8 @@ def build(args):
     changes = dict(ab=args.ab, hee=args.hee, preset=args.preset)
     if args.damping is not None:
         changes["damping"] = args.damping
+    if args.fixed_model:
+        changes["adapt"] = False
     cfg = dataclasses.replace(cfg, **changes)
     est = RockingEstimator(cfg, mount)
     try:

@@ -240,6 +240,7 @@ def test_cli_estimate_streams_json_lines(model, tmp_path, capsys):
     recs = [json.loads(x) for x in log.read_text().splitlines()]
     ests = [r for r in recs if r["type"] == "estimate"]
     assert len(ests) >= 100
+    assert all(ests[-1][k] > 0 for k in ("stiffness", "damping", "period"))  # the online model in each line
     te = np.array([r["t_state"] for r in ests])  # the instant each estimate describes (t_device - sample_delay)
     err = np.array([r["phi"] for r in ests]) - np.interp(te, run.t, run.phi)
     assert math.degrees(np.sqrt(np.mean(err[te > 1.0] ** 2))) < 0.3  # realistic fusion tilt errors: ~0.1-0.2

@@ -790,9 +790,11 @@ class RockWalkController:
             apex_cmd = self.apex_w if self.apex_w is not None else (math.nan,) * 3
         row["apex_cmd_x"], row["apex_cmd_y"], row["apex_cmd_z"] = (float(v) for v in apex_cmd)
         if est is not None:
-            row.update(est_phi=est.phi, est_theta=est.theta, est_psi=self.psi, est_phi_dot=est.phi_dot)
+            row.update(est_phi=est.phi, est_theta=est.theta, est_psi=self.psi, est_phi_dot=est.phi_dot,
+                       est_stiffness=est.stiffness, est_damping=math.nan if est.damping is None else est.damping)
         else:
-            row.update(est_phi=math.nan, est_theta=math.nan, est_psi=math.nan, est_phi_dot=math.nan)
+            row.update(est_phi=math.nan, est_theta=math.nan, est_psi=math.nan, est_phi_dot=math.nan,
+                       est_stiffness=math.nan, est_damping=math.nan)
         z = self.estimator.last_z
         row["meas_theta"], row["meas_phi"] = (float(z[0]), float(z[1])) if z is not None else (math.nan, math.nan)
         row["amplitude"] = self.result.amplitudes[-1] if self.result.amplitudes else math.nan

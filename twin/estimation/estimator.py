@@ -396,17 +396,22 @@ class RockingEstimator:
 
         The mode ends `move_settle` s of device time after the sample seen last before apex_moving(False): the
         samples still in the pipeline describe states up to sample_delay + transport older than their arrival,
-        and the move's last deceleration reaches the rocking through the servo lag."""
+        and the move's last deceleration reaches the rocking through the servo lag. A caller that says True every
+        period of the move and then simply stops calling (the move is over) gets the same: apex_moving(True) holds
+        the mode for `move_settle` s of device time after the last sample seen before it, unless renewed.
+        (Without that, a missing apex_moving(False) left the filter in the moving mode for good: the dry run's
+        controller did so after its first relocation, and the stiffness and damping were never learnt.)"""
         moving = bool(moving)
-        self._apex_flag = moving
+        was, self._apex_flag = self._apex_flag, moving
+        settle = self.config.move_settle
         if moving:
-            self._settle_until = None
             self._set_mode(True)
-        elif self._moving and self._settle_until is None:
-            if self._t is None or self.config.move_settle <= 0:
+            self._settle_until = None if (self._t is None or settle <= 0) else self._t + settle
+        elif self._moving and (was or self._settle_until is None):
+            if self._t is None or settle <= 0:
                 self._set_mode(False)
             else:
-                self._settle_until = self._t + self.config.move_settle
+                self._settle_until = self._t + settle
 
     def _set_mode(self, moving: bool) -> None:
         cfg = self.config
