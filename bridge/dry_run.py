@@ -165,15 +165,29 @@ def default_start(gait: GaitConfig) -> tuple[float, float]:
     return (-0.5 * expected * math.cos(gait.heading), -0.5 * expected * math.sin(gait.heading))
 
 
+def twin_workcell(scene_cfg: SceneConfig) -> Workcell:
+    """The twin's workcell (the arm's base on its pedestal, the cage's hole on tool0): what the dry run gives
+    the controller, and a live run rehearsed on the emulated twin."""
+    from twin.model.geometry import load_preset
+
+    rod_d = load_preset(scene_cfg.preset).geometry.rod_diameter
+    return Workcell(base_position=scene_cfg.arm_base_position, base_yaw=scene_cfg.arm_base_yaw,
+                    tcp_offset=(0.0, 0.0, scene_cfg.cage_standoff),
+                    cage_clearance=0.5 * (scene_cfg.cage_hole_diameter - rod_d), floor_height=0.0)
+
+
 def _check_reachable(ccfg: ControllerConfig, scene: Scene, gait: GaitConfig, start_xy, prediction) -> None:
+    check_reachable(ccfg, scene.arm.joint_positions(), gait, prediction)
+
+
+def check_reachable(ccfg: ControllerConfig, q0, gait: GaitConfig, prediction) -> None:
     """Before any motion: the goal (or, in heading mode, the walk the prediction expects) within the arm's
-    reach along the whole way (twin.control.workspace). A goal out of reach is an error; a step count that
-    would walk out of reach is one too (the walk would stop at the edge)."""
+    reach along the whole way (twin.control.workspace), from the arm's joints q0 at the start. A goal out of
+    reach is an error; a step count that would walk out of reach is one too (the walk would stop at the edge)."""
     from twin.control.workspace import expected_path, first_unreachable
     from twin.model import ur10, ur10_fast
 
     w = ccfg.workcell
-    q0 = scene.arm.joint_positions()
     params = ur10.UR10 if w.arm == "ur10" else ur10.UR10E
     tool = ur10_fast.fk(q0, params)
     t_wb = w.world_from_base()
@@ -218,12 +232,8 @@ def run_dry(cfg: DryRunConfig, out: str | Path, *, progress: bool = True, gui: b
     period = RATES[cfg.rate]
     scene_cfg = dataclasses.replace(cfg.scene, ab=gait.ab, gui=gui or cfg.scene.gui)
     start_xy = cfg.start_xy if cfg.start_xy is not None else default_start(gait)
-    rod_d = __import__("twin.model.geometry", fromlist=["load_preset"]).load_preset(scene_cfg.preset).geometry.rod_diameter
-    workcell = Workcell(base_position=scene_cfg.arm_base_position, base_yaw=scene_cfg.arm_base_yaw,
-                        tcp_offset=(0.0, 0.0, scene_cfg.cage_standoff),
-                        cage_clearance=0.5 * (scene_cfg.cage_hole_diameter - rod_d))
-    ccfg = ControllerConfig(gait=gait, workcell=dataclasses.replace(workcell, floor_height=0.0),
-                            preset=scene_cfg.preset, damping=scene_cfg.damping)
+    ccfg = ControllerConfig(gait=gait, workcell=twin_workcell(scene_cfg), preset=scene_cfg.preset,
+                            damping=scene_cfg.damping)
     wall0 = time.perf_counter()
     prediction = None
     with Scene(scene_cfg) as scene:
@@ -317,4 +327,5 @@ def run_dry(cfg: DryRunConfig, out: str | Path, *, progress: bool = True, gui: b
     return DryRunResult(out=Path(out), controller=result, summary=summary, wall_s=wall, sim_s=sim_s)
 
 
-__all__ = ["DryRunConfig", "DryRunResult", "Faults", "World", "run_dry"]
+__all__ = ["DryRunConfig", "DryRunResult", "Faults", "World", "check_reachable", "default_start", "run_dry",
+           "twin_workcell"]

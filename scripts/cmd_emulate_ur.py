@@ -1,6 +1,12 @@
 """`rockwalk emulate-ur`: serve an emulated UR10 controller (RTDE, dashboard, script port) from the PyBullet arm,
 or with `--scene` from the whole twin (arm + object caged at its rest pose: the object rocks when the arm moves).
 
+With `--scene` the twin is the emulated bench (bridge.emulated_bench.EmulatedBench), set up for the gait flags
+`rockwalk sim` and `rockwalk run` take (scripts.gait_args): `--hand` holds the object at the hand-start pose
+(released `--release-after` s after the host starts holding the arm under servo, or by the dashboard command
+`emulator release`), `--imu-tcp PORT` / `--imu-pty` streams the scene's own simulated BNO055 in the $RWIMU
+protocol, so that `rockwalk run --robot HOST --imu URL` rehearses a live run against one simulated world.
+
 The project's servo program (bridge.rtde.script.RockwalkScriptProtocol) is registered, so RtdeRobot works against
 it as against a controller; ur_rtde's RTDEControlInterface script is understood too.
 """
@@ -15,6 +21,7 @@ import time
 
 from scripts import validate as v
 from scripts.cli import UsageError
+from scripts.gait_args import add_gait_arguments, gait_from_args
 from scripts.ready import announce, stop_on_sigterm, withdraw
 
 NAME = "emulate-ur"
@@ -44,43 +51,31 @@ def add_arguments(p) -> None:
                    help="scene settings file (twin.sim.scene_config; default: the built-in defaults); with --scene")
     p.add_argument("--apex-height", type=float, default=None, metavar="M",
                    help=f"apex height above the floor at the rest pose, m (default {DEFAULT_APEX_HEIGHT}); with --scene")
+    bench = p.add_argument_group("the emulated bench (with --scene): the gait flags of `rockwalk sim` / `run`")
+    add_gait_arguments(bench)
+    p.add_argument("--hand", action="store_true",
+                   help="with --scene: hold the object at the gait's hand-start pose (rocked to +rock, A' at "
+                        "--start-xy) until the release")
+    p.add_argument("--release-after", type=v.number(0.0, 600.0, unit="s"), default=1.0, metavar="S",
+                   help="with --hand: the hand lets go S s after the host starts servoing the arm and holds it "
+                        "still (the controller's HOLD); 0: only on the dashboard command `emulator release`")
+    imu = p.add_mutually_exclusive_group()
+    imu.add_argument("--imu-tcp", type=v.port(allow_zero=True), default=None, metavar="PORT",
+                     help="with --scene: stream the scene's simulated BNO055 ($RWIMU) on TCP PORT of --host "
+                          "(0: any free one; read it with --imu socket://HOST:PORT)")
+    imu.add_argument("--imu-pty", action="store_true",
+                     help="with --scene: stream the scene's simulated BNO055 ($RWIMU) on a pseudo-terminal")
+    p.add_argument("--ideal-imu", action="store_true",
+                   help="an ideal BNO055 (twin.sim.imu SimImuConfig.ideal) instead of the realistic default")
+    p.add_argument("--imu-seed", type=v.count(0, 2**31 - 1), default=0, help="the simulated IMU's noise seed")
+    p.add_argument("--truth", type=v.out_file(), default=None, metavar="FILE.csv",
+                   help="with --scene: write the object's true pose every 10 ms (what a live run cannot see)")
     p.add_argument("--gui", action="store_true", help="open the PyBullet window (needs --scene and a display)")
     p.add_argument("--seconds", type=float, default=None, help="stop after this long (default: until Ctrl-C)")
     p.add_argument("--status-every", type=float, default=5.0, help="print a status line every N s (0: never)")
     p.add_argument("--ready-file", default=None, metavar="PATH", type=v.out_file(),
                    help="once listening, write PATH (atomically) with the ports as JSON; removed on exit "
                         "(`rockwalk wait-ready PATH` waits for it). A 'ready:' line is printed on stdout either way")
-
-
-class _SceneStatusArm:
-    """scene.arm (stepping it steps the whole scene) plus the object's rocking angle, read in the stepping
-    thread right after each step (PyBullet is not read from two threads at once)."""
-
-    def __init__(self, scene):
-        self._scene = scene
-        self._arm = scene.arm
-        self.time_step = self._arm.time_step
-        self.phi = scene.object_state().phi
-
-    @property
-    def time(self) -> float:
-        return self._arm.time
-
-    def set_joint_targets(self, q, qd_max=None) -> None:
-        self._arm.set_joint_targets(q, qd_max)
-
-    def reset_joints(self, q) -> None:
-        self._arm.reset_joints(q)
-
-    def joint_positions(self):
-        return self._arm.joint_positions()
-
-    def joint_velocities(self):
-        return self._arm.joint_velocities()
-
-    def step(self, duration: float) -> None:
-        self._arm.step(duration)
-        self.phi = self._scene.object_state().phi
 
 
 def _check_args(args) -> None:
@@ -102,7 +97,9 @@ def _check_args(args) -> None:
         if args.apex_height is not None and not (math.isfinite(args.apex_height) and args.apex_height > 0):
             raise ValueError(f"--apex-height must be a positive height in m, got {args.apex_height}")
     else:
-        for flag, value in (("--scene-config", args.scene_config), ("--apex-height", args.apex_height)):
+        for flag, value in (("--scene-config", args.scene_config), ("--apex-height", args.apex_height),
+                            ("--imu-tcp", args.imu_tcp), ("--imu-pty", args.imu_pty or None),
+                            ("--hand", args.hand or None), ("--truth", args.truth)):
             if value is not None:
                 raise ValueError(f"{flag} needs --scene")
         if args.gui:
@@ -138,24 +135,45 @@ def _bind_error(exc: OSError, args) -> UsageError:
     return UsageError(flag, f"{text}{hint}")
 
 
+def _imu_sink(args):
+    from bridge.imu_stream import PtySink, TcpSink
+
+    if args.imu_tcp is not None:
+        try:
+            return TcpSink(port=args.imu_tcp, host=args.host)
+        except ValueError as exc:
+            raise UsageError("--imu-tcp", f"{exc}; another server (an emulator still running?) may hold it") from None
+    if args.imu_pty:
+        return PtySink()
+    return None
+
+
 def _build_scene(args):
-    from twin.sim.scene import Scene
+    """The emulated bench for the gait flags (bridge.emulated_bench)."""
+    from bridge.emulated_bench import EmulatedBench
+    from twin.sim.imu import SimImuConfig
     from twin.sim.scene_config import SceneConfig, load_scene_config
 
     cfg = load_scene_config(args.scene_config) if args.scene_config else SceneConfig()
-    cfg = cfg.with_(gui=bool(args.gui))
-    h = DEFAULT_APEX_HEIGHT if args.apex_height is None else float(args.apex_height)
-    if not h < cfg.ab:
-        raise ValueError(f"--apex-height must be below the grip distance AB = {cfg.ab} m, got {h}")
-    scene = Scene(cfg)
+    gait = gait_from_args(args)
+    if args.ab is None and args.gait == "default":
+        gait = gait.with_(ab=cfg.ab)  # the scene file's AB, unless a gait or --ab says otherwise
+    h = None if args.apex_height is None else float(args.apex_height)
+    if h is not None and not h < gait.ab:
+        raise ValueError(f"--apex-height must be below the grip distance AB = {gait.ab} m, got {h}")
+    if args.apex_height is None and args.hee is None and args.gait == "default":
+        h = DEFAULT_APEX_HEIGHT
+    sink = _imu_sink(args)
+    imu_cfg = SimImuConfig.ideal() if args.ideal_imu else SimImuConfig()
     try:
-        scene.reset_rest([0.0, 0.0, h + scene.rim_floor_offset], 0.0, 0.0)
+        bench = EmulatedBench(gait, scene_config=cfg, start_xy=args.start_xy, hand=args.hand, sink=sink,
+                              imu_config=imu_cfg, seed=args.imu_seed, release_after=args.release_after,
+                              truth=args.truth, gui=bool(args.gui), apex_height=h)
     except BaseException:
-        scene.close()
+        if sink is not None:
+            sink.close()
         raise
-    desc = (f"twin scene: arm + object ({cfg.preset}, AB {cfg.ab} m, {cfg.holder}) at rest, apex {h} m high"
-            f"{', GUI' if cfg.gui else ''}")
-    return scene, _SceneStatusArm(scene), desc
+    return bench, bench, bench.description
 
 
 def run(args) -> int:
@@ -167,7 +185,7 @@ def run(args) -> int:
     scene = None
     if args.scene:
         scene, arm, desc = _build_scene(args)
-        closer = scene.close
+        closer = scene.close  # the bench: its IMU writer and its scene
     else:
         try:
             from twin.sim.arm import Ur10Arm
@@ -190,6 +208,8 @@ def run(args) -> int:
     except BaseException:
         closer()
         raise
+    if scene is not None:
+        scene.attach(emu)
     v = ".".join(str(x) for x in emu.controller_version)
     print(f"emulating a UR10, controller {v}, {emu.frequency:g} Hz, kinematics: twin.model.ur10")
     print(f"  backed by {desc}")
@@ -197,8 +217,19 @@ def run(args) -> int:
     print(f"  RTDE      {args.host}:{emu.ports['rtde']}")
     print(f"  dashboard {args.host}:{emu.ports['dashboard']}")
     print(f"  script    {args.host}:{emu.ports['script']}")
-    announce("emulate-ur", args.host, {"rtde": emu.ports["rtde"], "dashboard": emu.ports["dashboard"],
-                                       "script": emu.ports["script"]}, args.ready_file)
+    ports = {"rtde": emu.ports["rtde"], "dashboard": emu.ports["dashboard"], "script": emu.ports["script"]}
+    extra = {}
+    if scene is not None and scene.sink is not None:
+        print(f"  IMU       {scene.sink.where} ($RWIMU, the scene's simulated BNO055"
+              f"{', ideal' if args.ideal_imu else ''})")
+        extra["imu_url"] = scene.sink.where
+        if args.imu_tcp is not None:
+            ports["imu"] = scene.sink.port
+    if scene is not None and scene.hand is not None:
+        print("  hand      holding the object; lets go "
+              + (f"{args.release_after:g} s after the host holds the arm under servo, or on "
+                 if args.release_after > 0 else "on ") + "the dashboard command `emulator release`")
+    announce("emulate-ur", args.host, ports, args.ready_file, **extra)
     print("Ctrl-C to stop", flush=True)
     t0 = time.monotonic()
     last = t0

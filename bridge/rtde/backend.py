@@ -27,7 +27,18 @@ PyBullet backend shares), which sends STOP when servoing and no servo_j came for
 controller watchdog. If the host process dies, both stop and the controller's watchdog stops the arm.
 
 Time: `clock` is a twin.robot.clock.WallClock (the UR10 runs on wall time); the watchdog, the keepalive and the
-program start's deadline read it, and a controller given `robot.clock` paces on it.
+program start's deadline read it, and a controller given `robot.clock` paces on it. A test that ticks an
+emulator in lockstep with the client passes `clock=` (the emulator's time) instead, so that the watchdogs and
+the controller see the simulation's time, not the test's pauses.
+
+Holding while busy (`hold_grace`, default 0: off): a controller that holds the arm still (it sends the same
+target again and again) and then spends a while computing (the rock-and-walk controller plans a relocation's
+IK in tens of ms, on the wall clock) would otherwise trip the host watchdog (50 ms) and the program's STALE
+fault (40 ms) although nothing moves. With hold_grace > 0 the keepalive thread re-sends that unchanged target
+(a new counter, the same joints: the arm keeps holding) and feeds the host watchdog, for at most hold_grace s
+after the last servo_j. A stream whose target was changing (the arm moving) is never continued: when it
+stops, the watchdogs trip as before; and a host that is stopped or dead continues nothing (the keepalive is
+one of its threads): the program's STALE fault and the controller watchdog stop the arm.
 """
 from __future__ import annotations
 
@@ -102,6 +113,8 @@ class RtdeRobot(StreamingRobot):
         lookahead_time: float = 0.1,
         gain: float = 300.0,
         kinematics=None,
+        clock=None,
+        hold_grace: float = 0.0,
     ):
         check_address_armed(host, armed)  # before any connection attempt
         check_servo_parameters(lookahead_time, gain)
@@ -116,7 +129,13 @@ class RtdeRobot(StreamingRobot):
         self._script_port = script_port
         if kinematics is not None:
             self.kinematics = kinematics
-        self.clock = WallClock()
+        self.clock = clock if clock is not None else WallClock()
+        if not (isinstance(hold_grace, (int, float)) and 0.0 <= hold_grace <= 2.0):
+            raise ValueError(f"hold_grace must be in [0, 2] s, got {hold_grace!r}")
+        self.hold_grace = float(hold_grace)
+        self._holding = False  # the last two servo_j targets were equal (the arm held still)
+        self._last_servo_t = 0.0
+        self.hold_refreshes = 0  # registers re-sent by the keepalive while the controller was busy holding
         self._lock = threading.Lock()
         self._counter = 0
         self._mode = rs.MODE_IDLE
@@ -136,7 +155,9 @@ class RtdeRobot(StreamingRobot):
         try:
             self.period = float(period or period_for_version(self.client.controller_version))
             self._setup_filter(safety)
-            self.script_config = script_config or rs.ServoScriptConfig.for_period(self.period)
+            # the program's stopj decelerates as the safety config's stop() does (PyBulletRobot's ramp)
+            self.script_config = script_config or rs.ServoScriptConfig.for_period(
+                self.period, stop_decel=float(self.filter.config.stop_decel))
             self.out_recipe = self.client.send_output_setup(list(OUTPUT_FIELDS), frequency=1.0 / self.period)
             self.in_recipe = self.client.send_input_setup(list(rs.INPUT_NAMES))
             self.client.start()
@@ -159,6 +180,11 @@ class RtdeRobot(StreamingRobot):
     def watchdog_trips(self) -> int:
         """Host watchdog trips so far (bridge.safety.HostWatchdog.trips)."""
         return self.filter.watchdog.trips
+
+    @property
+    def counter(self) -> int:
+        """The command counter of the last package sent (the program's COUNTER register)."""
+        return self._counter
 
     def _setup_filter(self, safety) -> None:
         if isinstance(safety, SafetyFilter):
@@ -221,6 +247,11 @@ class RtdeRobot(StreamingRobot):
                 with self._lock:
                     now = self.clock.now()
                     if self._mode == rs.MODE_SERVO:
+                        if (self._holding and now - self._last_servo_t <= self.hold_grace
+                                and now - self._last_send_t > KEEPALIVE_INTERVAL):
+                            self._send_locked(rs.MODE_SERVO, self._target)  # the same joints: still holding
+                            self.filter.watchdog.feed(now)
+                            self.hold_refreshes += 1
                         self.filter.watchdog.poll(now, self._stop_locked)
                     elif now - self._last_send_t > KEEPALIVE_INTERVAL:
                         self._send_locked(self._mode, self._target)
@@ -303,9 +334,11 @@ class RtdeRobot(StreamingRobot):
             raise
         cmd = self.filter.filter(q, self._state)
         with self._lock:
+            self._holding = self.hold_grace > 0 and self._mode == rs.MODE_SERVO and cmd == self._target
             self._send_locked(rs.MODE_SERVO, cmd)
             self._target = cmd
-            self.filter.watchdog.feed(self.clock.now())
+            self._last_servo_t = self.clock.now()
+            self.filter.watchdog.feed(self._last_servo_t)
 
     def check_target(self, q: Sequence[float]) -> None:
         self.filter.check_target(q)

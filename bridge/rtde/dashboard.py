@@ -123,6 +123,11 @@ def handle_command(target: DashboardTarget, line: str) -> tuple[str, bool]:
         return f"Operational mode '{cmd[21:].strip()}' is set", False
     if low == "get operational mode":
         return "AUTOMATIC", False
+    extra = getattr(target, "db_extra", None)  # commands only an emulator knows (UrEmulator.add_dashboard_command)
+    if extra is not None:
+        reply = extra(cmd)
+        if reply is not None:
+            return reply, False
     return f"could not understand: '{cmd}'", False
 
 

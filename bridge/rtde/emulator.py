@@ -31,6 +31,11 @@ Register protocols: the emulator picks the first class in `protocols` whose `mat
 UrRtdeControlProtocol; the project's servo script (bridge.rtde.script.RockwalkScriptProtocol) plugs in the same
 way: pass its class in `protocols=` (or `register_protocol()`).
 
+Emulator-only dashboard commands (`add_dashboard_command(name, action)`): a line equal to `name` (any case)
+calls `action()` and its return value is the reply; a real controller answers them "could not understand". The
+twin-backed bench (bridge.emulated_bench) adds `emulator release`, `emulator protective stop`, `emulator imu
+stop` / `emulator imu start`.
+
 Faults for tests: inject_protective_stop(), inject_emergency_stop() (+ release_emergency_stop()),
 drop_link() (reset every client socket), stall() / unstall() (stop / resume publishing, sockets stay open).
 A protective stop is cleared via the dashboard ("unlock protective stop"), as on the robot.
@@ -62,7 +67,7 @@ from bridge.rtde.protocols import (  # noqa: F401 (RegisterProtocol, WATCHDOG_AC
 from bridge.rtde.rtde_server import RtdeFields, RtdeServer
 from bridge.rtde.script_server import ScriptServer, is_program, is_stop_command
 from bridge.rtde.ur_rtde_protocol import UrRtdeControlProtocol
-from twin.model import ur10
+from twin.model import ur10, ur10_fast
 from twin.robot.interfaces import RobotMode, RuntimeState, SafetyMode, SimulatedArm
 
 log = logging.getLogger(__name__)
@@ -154,6 +159,7 @@ class UrEmulator:
         self.packages_sent = 0
         self.max_lateness = 0.0
         self._update_outputs(publish_time=0.0)
+        self._extra_commands: dict[str, Any] = {}
 
         self._listeners: list[TcpListener] = []
         self._sim_thread: threading.Thread | None = None
@@ -454,6 +460,17 @@ class UrEmulator:
     def db_loaded_program(self) -> str:
         return self.state.loaded_program
 
+    def add_dashboard_command(self, name: str, action) -> None:
+        """An emulator-only dashboard command: the line `name` (case-insensitive) runs `action()`, which returns
+        the reply line."""
+        if not name.strip() or "\n" in name:
+            raise ValueError(f"dashboard command must be one non-empty line, got {name!r}")
+        self._extra_commands[" ".join(name.lower().split())] = action
+
+    def db_extra(self, line: str) -> str | None:
+        action = self._extra_commands.get(" ".join(line.lower().split()))
+        return None if action is None else str(action())
+
     # ---- simulation loop -------------------------------------------------------------------------------------
     def _run(self) -> None:
         T = self.period
@@ -522,7 +539,7 @@ class UrEmulator:
         o = self.rtde_fields.outputs
         q = self.actual_q
         m = self.motion
-        tcp = ur10.fk(q)
+        tcp = ur10_fast.fk(q)  # = ur10.fk to 1e-12 (tests/model/test_ur10.py), in plain floats: 10x cheaper
         if self._prev_tcp is not None:
             dp = (tcp[:3, 3] - self._prev_tcp[:3, 3]) / self.period
             dr = ur10.matrix_to_rotvec(tcp[:3, :3] @ self._prev_tcp[:3, :3].T) / self.period
@@ -536,7 +553,7 @@ class UrEmulator:
         o["target_qd"] = tuple(float(x) for x in m.qd)
         o["target_qdd"] = tuple(float(x) for x in m.qdd)
         o["actual_TCP_pose"] = ur10.matrix_to_pose(tcp)
-        o["target_TCP_pose"] = ur10.tcp_pose(m.q)
+        o["target_TCP_pose"] = ur10.matrix_to_pose(ur10_fast.fk(m.q))
         o.update(self.state.status_outputs())
         self.rtde_fields.echo_inputs()
 

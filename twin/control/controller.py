@@ -574,6 +574,8 @@ class RockWalkController:
                           tool_yaw=angle if gait.move.turn_tool else turn)
         if not self._plan(move):
             return
+        # planning takes wall time on a live robot (tens of ms of IK): the move may not start in the past
+        move.t_start = max(move.t_start, self.clock.now() + self.lag)
         self.move = move
         rec = {"index": move.index, "t_zero": move.t_zero, "t_start": move.t_start, "duration": move.duration,
                "angle": move.angle, "delta": move.delta, "turn": move.turn, "amplitude": move.amplitude,
@@ -710,6 +712,7 @@ class RockWalkController:
                           clearance=self.config.workcell.cage_clearance, tool_rot0=self.tool_hold[:3, :3].copy(),
                           tool_yaw=angle if gait.move.turn_tool else 0.0)
         if self._plan(move):
+            move.t_start = max(move.t_start, self.clock.now() + self.lag)  # planning took wall time (live)
             self.move = move
             self.t_last_zero = now
             self.log.event("kick", now, angle=angle, contact=contact_w.tolist())

@@ -1,0 +1,522 @@
+"""The live run: the rock-and-walk controller on a UR10 over RTDE, reading the IMU on its serial link, in real
+time -- the same controller (twin.control.controller) as the dry run (bridge.dry_run), writing the same run
+folder (twin.runs.folder: config.toml, signals.csv, events.jsonl, summary.json, plots), without the truth
+columns the twin adds.
+
+    robot   bridge.rtde.backend.RtdeRobot: the project's servo program on the controller, its watchdogs, the
+            safety filter (bridge.safety) configured with the gait's speed caps, which the operator must have
+            allowed; robot.clock is the wall clock (time.monotonic)
+    imu     bridge.serial_imu.SerialImu on any pyserial URL (a device, socket://, a pty): its samples' t_host are
+            time.monotonic() arrival times, the robot's clock -- the controller compares the two
+    log     twin.runs.folder.RunWriter
+
+Before any motion (`premotion_checks`, each printed): the robot's mode, safety mode and runtime state, its
+controller version and rate; the IMU's rate, calibration byte and mount; the apex reachable along the whole
+planned walk (twin.control.workspace, as the dry run checks it); the arming flag for a robot not on loopback;
+the gait's declared speed caps against the safety filter's (a gait that needs more is refused unless the
+operator raised the filter's caps explicitly).
+
+Hand start (the paper's): the arm first moves to the apex pose of the hand-start configuration (A' at the start
+point, rocked to +rock, the tool's hole around the rod where the holding force presses it: `start_pose`), at
+low speed and only once confirmed; the controller then holds it (HOLD), the person sets the object with X on
+the floor and A in the cage and lets go, and the controller takes over when the IMU shows the release. If the
+arm is already there (the emulated bench puts it there), nothing moves before the controller starts.
+
+With `dry_run_first` the dry run of the identical settings runs first (bridge.dry_run.run_dry, into RUN_DIR/dry-run)
+and its figures are logged beside the live run's: summary.json's "dry_run", and its own folder.
+
+Figures without truth: the live summary's displacement is the apex foot A' (from the arm's hole position, as the
+controller tracks it) from the start to the last step's zero, `displacement_source` says so; amplitudes are the
+estimator's. The same apex figure is computed for the dry run (`apex_displacement_m`) so the two compare like
+for like.
+"""
+from __future__ import annotations
+
+import dataclasses
+import math
+import signal
+import sys
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Callable
+
+import numpy as np
+
+from bridge.safety import SafetyConfig, check_address_armed, is_loopback
+from twin.control.config import ControllerConfig, Workcell
+from twin.model.gait import GaitConfig
+from twin.robot.interfaces import RobotMode, RuntimeState, SafetyMode
+
+#: the arm counts as at the start pose within this (largest joint difference, rad): nothing to approach
+START_TOLERANCE = 0.01
+
+
+@dataclass(frozen=True)
+class LiveRunConfig:
+    gait: GaitConfig = field(default_factory=GaitConfig)
+    robot: str = "127.0.0.1"  # the controller's address
+    imu: str = "socket://127.0.0.1:5760"  # pyserial URL of the IMU
+    armed: bool = False  # needed for a robot not on loopback
+    mount: str | None = None  # mount TOML from `rockwalk calibrate-mount`
+    workcell: Workcell | None = None  # default: the twin's (bridge.dry_run.twin_workcell)
+    start_xy: tuple[float, float] | None = None  # A' at the start; default bridge.dry_run.default_start
+    speed_fraction: float | None = None  # the safety filter's joint caps, fraction of the maxima (default 0.25)
+    tcp_speed_max: float | None = None  # the safety filter's TCP cap, m/s (default 0.5)
+    approach_speed: float = 0.1  # rad/s, the leading joint's speed moving to the start pose
+    approach_accel: float = 0.3  # rad/s^2
+    imu_check: float = 1.0  # s of IMU samples read before motion (rate, calibration)
+    release_timeout: float | None = None  # s waiting for the hand to let go (default the supervisor's 120)
+    max_time: float | None = None  # s after the start before the walk is stopped (default from the steps)
+    dry_run_first: bool = False
+    seed: int = 0  # the dry run's simulated IMU
+    hold_grace: float = 0.5  # s: RtdeRobot keeps a held target alive while the controller plans
+    rtde_port: int = 30004
+    script_port: int = 30003
+    rtde_timeout: float = 2.0
+
+    def __post_init__(self):
+        for name in ("approach_speed", "approach_accel", "imu_check"):
+            v = getattr(self, name)
+            if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
+                raise ValueError(f"{name} must be > 0, got {v!r}")
+        if self.approach_speed > 0.5:
+            raise ValueError(f"approach_speed must be at most 0.5 rad/s (a low speed), got {self.approach_speed!r}")
+
+
+@dataclass
+class LiveRunResult:
+    out: Path
+    controller: Any  # twin.control.controller.ControllerResult
+    summary: dict
+    checks: dict
+
+
+class LiveRunRefused(ValueError):
+    """A pre-motion check failed (nothing moved); `flag` names the setting to change."""
+
+    def __init__(self, flag: str, message: str):
+        self.flag = flag
+        super().__init__(f"{flag}: {message}")
+
+
+# ---- settings -----------------------------------------------------------------------------------------------
+def controller_config(cfg: LiveRunConfig) -> ControllerConfig:
+    from bridge.dry_run import twin_workcell
+    from twin.control.config import SupervisorConfig
+    from twin.sim.scene_config import SceneConfig
+
+    scene = SceneConfig()
+    workcell = cfg.workcell or twin_workcell(scene)
+    sup = SupervisorConfig()
+    if cfg.release_timeout is not None:
+        sup = dataclasses.replace(sup, release_timeout=cfg.release_timeout)
+    return ControllerConfig(gait=cfg.gait, workcell=workcell, supervisor=sup, preset=scene.preset,
+                            damping=scene.damping)
+
+
+def safety_config(cfg: LiveRunConfig, ccfg: ControllerConfig) -> SafetyConfig:
+    """The safety filter of the live run: the floor plane of the workcell, the controller's stop deceleration,
+    and the caps the operator allowed (default 0.25 of the joint maxima, 0.5 m/s); a gait declaring more is
+    refused (LiveRunRefused naming the flag that raises the cap)."""
+    gait, w = cfg.gait, ccfg.workcell
+    base = SafetyConfig()
+    frac = base.speed_fraction if cfg.speed_fraction is None else float(cfg.speed_fraction)
+    tcp = base.tcp_speed_max if cfg.tcp_speed_max is None else float(cfg.tcp_speed_max)
+    if gait.speed_fraction > frac + 1e-12:
+        raise LiveRunRefused("--speed-fraction", f"the gait {gait.name!r} declares joint speeds up to "
+                                                 f"{gait.speed_fraction:g} of the UR10's maxima; the safety filter "
+                                                 f"allows {frac:g}: raise it with --speed-fraction "
+                                                 f"{gait.speed_fraction:g} once the robot's own safety limits allow "
+                                                 f"it, or choose a slower gait")
+    if gait.tcp_speed_max > tcp + 1e-12:
+        raise LiveRunRefused("--tcp-speed-max", f"the gait {gait.name!r} declares a TCP speed up to "
+                                                f"{gait.tcp_speed_max:g} m/s; the safety filter allows {tcp:g} m/s: "
+                                                f"raise it with --tcp-speed-max {gait.tcp_speed_max:g} once the "
+                                                f"robot's own safety limits allow it, or choose a slower gait")
+    # jump_policy "scale": a command that comes a period late (the host missed a package: a loaded machine) is
+    # two periods ahead on the controller's time-parameterised path; it is shortened along the path to the
+    # per-period cap (counted, summary.json robot_link.scaled) instead of aborting the walk. The dry run never
+    # misses a period, so it never scales
+    return SafetyConfig(floor_z=w.floor_height - w.base_position[2], stop_decel=ccfg.supervisor.stop_decel,
+                        speed_fraction=frac, tcp_speed_max=tcp, jump_policy="scale")
+
+
+def start_pose(ccfg: ControllerConfig, start_xy, q_ref) -> np.ndarray:
+    """The joints of the start configuration's apex pose: A' at `start_xy`, the apex at the gait's height,
+    rocked to +rock (hand start) or at rest (swing-up), heading as the gait; the hole's centre where the holding
+    force presses the rod against the ring (twin.model.statics), the hole's axis along the rod and the bar from
+    the flange perpendicular to it, away from the arm's base (the twin's cage, twin.sim.holders.Cage); IK
+    nearest q_ref. ValueError if unreachable."""
+    from twin.model import ur10, ur10_fast
+    from twin.model.geometry import load_preset
+    from twin.model.kinematics import ConeKinematics
+    from twin.model.statics import holding_force, ring_offset
+
+    gait, w = ccfg.gait, ccfg.workcell
+    preset = load_preset(ccfg.preset)
+    kin = ConeKinematics(preset.geometry, gait.ab)
+    phi0 = gait.rock if gait.start == "hand" else 0.0
+    conf = kin.rest_configuration(np.array([start_xy[0], start_xy[1], gait.hee]), phi0, gait.heading)
+    up = np.array([0.0, 0.0, w.floor_height])
+    rod = conf.rotation @ preset.geometry.rod_direction
+    f = holding_force(conf, preset.geometry.rod_direction, preset.mass.com_vec, preset.mass.mass)
+    hole = conf.apex + up + ring_offset(f, rod, w.cage_clearance)
+    out = hole - np.asarray(w.base_position, dtype=float)
+    out[2] = 0.0
+    z = out - (out @ rod) * rod
+    if np.linalg.norm(z) < 1e-6:
+        raise ValueError("the rod points at the arm's base: no tool orientation for the start pose")
+    z /= np.linalg.norm(z)
+    t_world = np.eye(4)
+    t_world[:3, 0], t_world[:3, 1], t_world[:3, 2] = rod, np.cross(z, rod), z
+    t_world[:3, 3] = hole - t_world[:3, :3] @ np.asarray(w.tcp_offset, dtype=float)
+    t_base = np.linalg.inv(w.world_from_base()) @ t_world
+    params = ur10.UR10 if w.arm == "ur10" else ur10.UR10E
+    return np.asarray(ur10_fast.ik_nearest(t_base, np.asarray(q_ref, dtype=float), params), dtype=float)
+
+
+# ---- pre-motion checks --------------------------------------------------------------------------------------
+def _name(enum_cls, v) -> str:
+    try:
+        return enum_cls(int(v)).name
+    except ValueError:
+        return str(v)
+
+
+def calib_fields(calib: int) -> dict:
+    """The BNO055's CALIB_STAT byte: sys, gyro, accel, mag, 0..3 each."""
+    c = int(calib)
+    return {"sys": (c >> 6) & 3, "gyro": (c >> 4) & 3, "accel": (c >> 2) & 3, "mag": c & 3}
+
+
+def imu_check(imu, seconds: float) -> dict:
+    """Read the IMU for `seconds`: its rate (from the device clock), the calibration byte of the last sample."""
+    t_end = time.monotonic() + seconds
+    got = []
+    while time.monotonic() < t_end:
+        s = imu.read(timeout=max(0.0, min(0.1, t_end - time.monotonic())))
+        if s is not None:
+            got.append(s)
+    if len(got) < 3:
+        raise LiveRunRefused("--imu", f"{len(got)} samples in {seconds:g} s: is the IMU streaming there?")
+    span = got[-1].t_device - got[0].t_device
+    rate = (len(got) - 1) / span if span > 0 else math.nan
+    return {"samples": len(got), "rate_hz": rate, "calib": int(got[-1].calib),
+            "calib_fields": calib_fields(got[-1].calib)}
+
+
+def premotion_checks(robot, imu, ccfg: ControllerConfig, cfg: LiveRunConfig, mount, report: Callable[[str], None],
+                     prediction=None, q_start=None) -> dict:
+    """Each check printed with `report`; LiveRunRefused (nothing moved) when one fails. Returns the figures."""
+    from bridge.dry_run import check_reachable
+
+    st = robot.last_state
+    version = ".".join(str(v) for v in (robot.client.controller_version or ()))
+    out: dict = {"robot": cfg.robot, "loopback": is_loopback(cfg.robot), "armed": cfg.armed,
+                 "controller_version": version, "rate_hz": 1.0 / robot.period,
+                 "robot_mode": _name(RobotMode, st.robot_mode), "safety_mode": _name(SafetyMode, st.safety_mode),
+                 "runtime_state": _name(RuntimeState, st.runtime_state)}
+    report(f"robot {cfg.robot}: " + ("loopback (no arming needed)" if out["loopback"] else
+                                    "NOT loopback, armed with --arm: it will move"))
+    report(f"  controller {version or '?'}, {out['rate_hz']:.0f} Hz (period {1e3 * robot.period:.0f} ms); robot mode "
+           f"{out['robot_mode']}, safety mode {out['safety_mode']}, program {out['runtime_state']} "
+           f"(rockwalk_servo running)")
+    if not st.can_move:
+        raise LiveRunRefused("--robot", f"the robot cannot take motion (robot mode {out['robot_mode']}, safety "
+                                        f"{out['safety_mode']}, program {out['runtime_state']})")
+    f = robot.filter.config
+    report(f"  safety filter: joints {f.speed_fraction:g} of the maxima, TCP {f.tcp_speed_max:g} m/s, stop "
+           f"{f.stop_decel:g} rad/s^2, host watchdog {1e3 * f.watchdog_timeout:.0f} ms; the gait "
+           f"{ccfg.gait.name!r} declares {ccfg.gait.speed_fraction:g} and {ccfg.gait.tcp_speed_max:g} m/s: ok")
+    out["safety"] = {"speed_fraction": f.speed_fraction, "tcp_speed_max": f.tcp_speed_max,
+                     "gait_speed_fraction": ccfg.gait.speed_fraction, "gait_tcp_speed_max": ccfg.gait.tcp_speed_max}
+    i = imu_check(imu, cfg.imu_check)
+    out["imu"] = i
+    c = i["calib_fields"]
+    report(f"IMU {cfg.imu}: {i['rate_hz']:.1f} Hz ({i['samples']} samples in {cfg.imu_check:g} s), calibration "
+           f"sys {c['sys']} gyro {c['gyro']} accel {c['accel']} mag {c['mag']}")
+    if not 80.0 <= i["rate_hz"] <= 120.0:
+        raise LiveRunRefused("--imu", f"the IMU streams at {i['rate_hz']:.1f} Hz; the estimator expects the "
+                                      f"BNO055's 100 Hz")
+    if c["gyro"] < 3 or c["accel"] < 1:
+        report("  warning: the BNO055 is not calibrated yet (gyro < 3 or accel < 1): keep it still a few seconds")
+    if mount is None:
+        report("  mount: none given (sensor axes = object axes); calibrate with `rockwalk calibrate-mount`")
+        out["mount"] = None
+    else:
+        rpy = [round(math.degrees(a), 2) for a in mount.rpy]
+        report(f"  mount: {cfg.mount} (roll/pitch/yaw {rpy[0]} {rpy[1]} {rpy[2]} deg)")
+        out["mount"] = {"file": cfg.mount, "rpy_deg": rpy}
+    q0 = np.asarray(st.q if q_start is None else q_start, dtype=float)
+    try:
+        check_reachable(ccfg, q0, ccfg.gait, prediction)
+    except ValueError as exc:
+        flag, _, why = str(exc).partition(": ")
+        raise LiveRunRefused(flag if flag.startswith("--") else "--steps", why or str(exc)) from None
+    length = prediction.displacement if prediction is not None else 0.016 * ccfg.gait.steps
+    what = (f"the goal {ccfg.gait.goal}" if ccfg.gait.goal is not None else
+            f"the planned walk ({ccfg.gait.steps} steps, about {length:.2f} m)")
+    report(f"apex reachable along {what}: yes (twin.control.workspace, zigzag band included)")
+    out["reachable"] = True
+    return out
+
+
+# ---- the run ------------------------------------------------------------------------------------------------
+def apex_displacement(events: list[dict], result) -> tuple[float, float]:
+    """(displacement of A' from the start to the last step's zero, its direction), from the controller's apex
+    (the "start" event and result.apex_waypoints); (0, nan) without steps."""
+    start = next((e for e in events if e.get("event") == "start"), None)
+    if start is None or not result.apex_waypoints:
+        return 0.0, math.nan
+    d = np.asarray(result.apex_waypoints[-1][:2]) - np.asarray(start["apex"][:2])
+    return float(np.hypot(*d)), math.atan2(d[1], d[0])
+
+
+class _ProgressLog:
+    """The controller's RunLog: the run folder's writer, and a progress bar on steps."""
+
+    def __init__(self, writer, bar=None):
+        self.writer, self.bar = writer, bar
+        self._last = 0
+
+    def signal(self, row: dict) -> None:
+        self.writer.signal(row)
+        if self.bar is not None and row.get("step", 0) != self._last:
+            self.bar.update(row["step"] - self._last)
+            self._last = row["step"]
+
+    def event(self, kind: str, t: float, **data) -> None:
+        self.writer.event(kind, t, **data)
+
+
+def connect(cfg: LiveRunConfig, ccfg: ControllerConfig, safety: SafetyConfig):
+    """(RtdeRobot, SerialImu); RobotError / ImuError when either refuses (the robot is closed again)."""
+    from bridge.rtde.backend import RtdeRobot
+    from bridge.serial_imu import SerialImu
+
+    gait = ccfg.gait
+    robot = RtdeRobot(cfg.robot, armed=cfg.armed, safety=safety, rtde_port=cfg.rtde_port, script_port=cfg.script_port,
+                      timeout=cfg.rtde_timeout, lookahead_time=gait.lookahead_time, gain=gait.servo_gain,
+                      hold_grace=cfg.hold_grace)
+    try:
+        imu = SerialImu(cfg.imu)
+    except BaseException:
+        robot.close()
+        raise
+    return robot, imu
+
+
+def run_live(cfg: LiveRunConfig, out: str | Path, *, report: Callable[[str], None] = print,
+             confirm: Callable[[str], bool] | None = None, progress: bool = False, plots: bool = True,
+             on_connected: Callable[[Any, Any], None] | None = None) -> LiveRunResult:
+    """Check, (maybe) approach the start pose, run the controller, write the run folder `out` (see the module
+    docstring). `confirm(question)` is asked before the arm moves to the start pose (None: refuse to move it);
+    errors before any motion are LiveRunRefused (a ValueError), RobotError / ImuError from the connection."""
+    from bridge.dry_run import DryRunConfig, default_start, run_dry
+    from twin.control.controller import RockWalkController
+    from twin.runs.folder import RunWriter
+    from twin.runs.summary import summarize
+
+    gait = cfg.gait
+    check_address_armed(cfg.robot, cfg.armed)  # NotArmed (a ValueError) before any connection
+    ccfg = controller_config(cfg)
+    safety = safety_config(cfg, ccfg)
+    mount = None
+    if cfg.mount is not None:
+        from twin.estimation.mount import load_mount
+
+        try:
+            mount = load_mount(cfg.mount)
+        except (ValueError, OSError) as exc:
+            raise LiveRunRefused("--mount", str(exc)) from None
+    out = Path(out)
+    if out.exists() and not out.is_dir():
+        raise LiveRunRefused("--out", f"{out} exists and is not a folder")
+    if not out.parent.exists():
+        raise LiveRunRefused("--out", f"the parent folder {out.parent} does not exist")
+    start_xy = tuple(cfg.start_xy) if cfg.start_xy is not None else default_start(gait)
+    prediction = None
+    if gait.kind == "regulated" and gait.start == "hand":
+        from twin.model.prediction import predict
+
+        prediction = predict(gait, preset=ccfg.preset, damping=ccfg.damping, start_xy=start_xy)
+    robot, imu = connect(cfg, ccfg, safety)
+    if on_connected is not None:
+        on_connected(robot, imu)
+    writer = None
+    ctl = None
+    summary: dict = {}
+    checks: dict = {}
+    wall0 = time.monotonic()
+    try:
+        q_now = np.asarray(robot.last_state.q, dtype=float)
+        try:
+            q_start = start_pose(ccfg, start_xy, q_now)
+        except ValueError as exc:
+            raise LiveRunRefused("--start-xy", f"the start pose at {start_xy} is out of reach: {exc}") from None
+        checks = premotion_checks(robot, imu, ccfg, cfg, mount, report, prediction, q_start)
+        dry = None
+        if cfg.dry_run_first:
+            report("dry run of the identical settings first (bridge.dry_run) ...")
+            rate = int(round(1.0 / robot.period))
+            dry = run_dry(DryRunConfig(gait=gait, rate=rate, start_xy=start_xy, seed=cfg.seed), out / "dry-run",
+                          progress=False, plots=plots)
+            ds = dry.summary
+            report(f"  dry run: {ds['steps']} steps, {ds['displacement_m']:.3f} m in {ds['duration_s']:.1f} s "
+                   f"({ds['speed_cm_s']:.2f} cm/s), stopped because {ds['stopped_because']}")
+        far = float(np.max(np.abs(q_start - q_now)))
+        checks["start_pose_distance_rad"] = far
+        if far > START_TOLERANCE:
+            seconds = far / cfg.approach_speed + cfg.approach_speed / cfg.approach_accel
+            what = "hand-start apex pose" if gait.start == "hand" else "start pose (object at rest in the cage)"
+            question = (f"move the arm to the {what} ({math.degrees(far):.1f} deg on the leading joint, about "
+                        f"{seconds:.0f} s at {cfg.approach_speed:g} rad/s)?")
+            if confirm is None or not confirm(question):
+                raise LiveRunRefused("--yes", f"the arm is {math.degrees(far):.1f} deg from the start pose and the "
+                                              f"move to it was not confirmed (nothing moved)")
+            report(f"moving to the start pose at {cfg.approach_speed:g} rad/s ...")
+            robot.move_j(q_start, speed=cfg.approach_speed, accel=cfg.approach_accel)
+            report("  at the start pose")
+        else:
+            report(f"the arm is at the start pose ({math.degrees(far):.2f} deg off): nothing to approach")
+        if gait.start == "hand":
+            report("HOLD: set the object with X on the floor and A in the cage, rocked to "
+                   f"{math.degrees(gait.rock):.0f} deg, and let go; the controller takes over at the release "
+                   f"(Ctrl-C stops the arm)")
+        config_dict = {"kind": "live-run", "robot": cfg.robot, "imu": cfg.imu, "armed": cfg.armed,
+                       "rate_hz": 1.0 / robot.period, "controller_version": checks.get("controller_version"),
+                       "start_xy": list(start_xy), "mount": cfg.mount, "gait": dataclasses.asdict(gait),
+                       "workcell": dataclasses.asdict(ccfg.workcell), "safety": dataclasses.asdict(safety),
+                       "supervisor": dataclasses.asdict(ccfg.supervisor), "dry_run_first": cfg.dry_run_first,
+                       "seed": cfg.seed, "hold_grace_s": cfg.hold_grace}
+        writer = RunWriter(out, config_dict)
+        writer.event("checks", robot.clock.now(), **checks)
+        bar = None
+        if progress:
+            from tqdm import tqdm
+
+            bar = tqdm(total=gait.steps, unit="step", desc="live run", file=sys.stderr, leave=False)
+        paper = None
+        if gait.kind == "paper":
+            from twin.control.paper import paper_waypoints
+            from twin.model.geometry import load_preset
+            from twin.model.kinematics import ConeKinematics
+
+            paper = paper_waypoints(gait, ConeKinematics(load_preset(ccfg.preset).geometry, gait.ab), start_xy)
+        imu.drain()  # what came while checking and approaching is stale
+        ctl = RockWalkController(robot, imu, robot.clock, ccfg, log=_ProgressLog(writer, bar), mount=mount,
+                                 paper_plan=paper)
+        hold = ccfg.supervisor.release_timeout if gait.start == "hand" else 0.0
+        max_time = cfg.max_time if cfg.max_time is not None else hold + 2.2 * gait.steps * 1.6 + 10
+        previous = signal.getsignal(signal.SIGTERM)
+
+        def _term(signum, frame):
+            raise KeyboardInterrupt
+
+        try:
+            signal.signal(signal.SIGTERM, _term)
+        except ValueError:  # not in the main thread
+            previous = None
+        t_run = robot.clock.now()
+        try:
+            ctl.run(max_time=t_run + max_time)
+        finally:
+            if previous is not None:
+                signal.signal(signal.SIGTERM, previous)
+            if bar is not None:
+                bar.close()
+        if dry is not None:
+            summary["dry_run"] = _dry_figures(dry)
+    finally:
+        try:
+            robot.stop()
+        finally:
+            robot.close()
+            imu_stats = imu.stats()
+            imu.close()
+        if writer is not None:
+            result = ctl.result if ctl is not None else None
+            writer.flush()
+            if result is not None:
+                s = summarize(writer.path, result, gait, prediction=prediction, wall_s=time.monotonic() - wall0,
+                              sim_s=time.monotonic() - wall0, start_xy=start_xy, preset=ccfg.preset)
+                s.update(_live_figures(writer.path, result, gait, start_xy))
+                s["imu_link"] = {"samples": imu_stats.samples, "bad": imu_stats.bad, "dropped": imu_stats.dropped,
+                                 "link_losses": imu_stats.link_losses}
+                s["robot_link"] = {"hold_refreshes": robot.hold_refreshes, "watchdog_trips": robot.watchdog_trips,
+                                   "scaled": robot.filter.scaled, "rejected": robot.filter.rejected,
+                                   "faults_seen": list(robot.faults_seen)}
+                if result.stopped_because in ("robot_error",):
+                    s["recover"] = recovery_advice(result.message)
+                s.update(summary)
+                summary = s
+            writer.close(summary if summary else None)
+    if plots and writer is not None:
+        from twin.runs.plots import plot_run
+
+        try:
+            plot_run(out, predicted=prediction)
+        except Exception as exc:  # a plot must not hide the run's outcome
+            report(f"warning: plots failed: {type(exc).__name__}: {exc}")
+    return LiveRunResult(out=out, controller=ctl.result if ctl is not None else None, summary=summary, checks=checks)
+
+
+def recovery_advice(message: str) -> str:
+    """What the operator does after a robot fault, from its message."""
+    m = message.lower()
+    if "protective" in m:
+        return ("protective stop: find what the arm touched, clear the cell, then on the teach pendant (or "
+                "the dashboard: `unlock protective stop`) release the stop; start `rockwalk run` again (it "
+                "uploads its program anew)")
+    if "emergency" in m:
+        return "emergency stop: release the button, power on and release the brakes, then start `rockwalk run` again"
+    if "link" in m or "package" in m or "closed the connection" in m:
+        return ("the RTDE link dropped: check the controller is on and the cable/network; the program's watchdog "
+                "stopped the arm; start `rockwalk run` again")
+    if "stale" in m or "fault" in m:
+        return ("the servo program stopped the arm (commands came too late: a stalled host); start `rockwalk run` "
+                "again on a less loaded machine")
+    if "watchdog" in m:
+        return "the host watchdog stopped the arm (the controller loop stalled); start `rockwalk run` again"
+    return "check the robot's state on the pendant, then start `rockwalk run` again"
+
+
+def _live_figures(path: Path, result, gait: GaitConfig, start_xy) -> dict:
+    from twin.runs.folder import RunFolder
+
+    run = RunFolder(path)
+    d, direction = apex_displacement(run.events, result)
+    duration = (result.step_zero_times[-1] - result.t_release) if (result.step_zero_times and
+                                                                   result.t_release is not None) else 0.0
+    want = gait.heading if gait.goal is None else math.atan2(gait.goal[1] - start_xy[1], gait.goal[0] - start_xy[0])
+    amps = np.degrees(np.array(result.amplitudes))
+    late = amps[3:] if len(amps) > 3 else amps
+    return {"truth": False, "displacement_m": d, "apex_displacement_m": d,
+            "displacement_source": "apex foot A' (the arm's hole, as the controller tracks it), start to the last "
+                                   "step's zero",
+            "duration_s": duration, "speed_cm_s": 100 * d / duration if duration > 0 else 0.0,
+            "heading_error_deg": (math.degrees((direction - want + math.pi) % (2 * math.pi) - math.pi)
+                                  if math.isfinite(direction) else math.nan),
+            "amplitude_deg_mean": float(np.mean(late)) if len(late) else math.nan,
+            "amplitude_deg_sd": float(np.std(late)) if len(late) else math.nan,
+            "amplitude_source": "estimated (UKF)", "amplitudes_deg": [round(float(a), 3) for a in amps],
+            "fell": result.stopped_because == "fall"}
+
+
+def _dry_figures(dry) -> dict:
+    from twin.runs.folder import RunFolder
+
+    s = dry.summary
+    run = RunFolder(dry.out)
+    d, _ = apex_displacement(run.events, dry.controller)
+    keys = ("displacement_m", "duration_s", "speed_cm_s", "steps", "fell", "stopped_because", "amplitude_deg_mean",
+            "amplitude_deg_sd", "est_amplitude_deg_mean", "predicted_displacement_m")
+    out = {k: s.get(k) for k in keys}
+    out["apex_displacement_m"] = d
+    out["folder"] = str(dry.out)
+    return out
+
+
+__all__ = ["LiveRunConfig", "LiveRunRefused", "LiveRunResult", "apex_displacement", "calib_fields", "connect",
+           "controller_config", "premotion_checks", "recovery_advice", "run_live", "safety_config", "start_pose"]
