@@ -265,4 +265,98 @@ class EmulatedBench:
         self.scene.close()
 
 
-__all__ = ["EmulatedBench", "ImuLineWriter"]
+class EmulatorProcess:
+    """`rockwalk emulate-ur --scene ...` as its own process, as an operator starts it in a first terminal (the
+    rehearsal's tests and benchmarks/bench_live.py): started with a ready file, its ports and IMU URL read from
+    it. `flags` are the command's (e.g. "--hand", "--imu-tcp", "0", "--rate", "125", "--steps", "4"). The process
+    runs in the same Python as this one (`sys.executable`), on the repository on sys.path's `repo`."""
+
+    def __init__(self, host: str, *flags: str, repo: str | Path | None = None, timeout: float = 60.0,
+                 workdir: str | Path | None = None):
+        import os
+        import subprocess
+        import sys
+        import tempfile
+        import time
+
+        self.host = host
+        repo = Path(repo) if repo is not None else Path(__file__).resolve().parents[1]
+        self._tmp = tempfile.TemporaryDirectory(prefix="emulate-ur-") if workdir is None else None
+        wd = Path(workdir) if workdir is not None else Path(self._tmp.name)
+        self.ready_file = wd / "ready.json"
+        self.log_path = wd / "emulator.log"
+        self._log = open(self.log_path, "w")
+        cmd = [sys.executable, "-m", "scripts.rockwalk", "emulate-ur", "--scene", "--host", host,
+               "--ready-file", str(self.ready_file), "--status-every", "0", *flags]
+        env = dict(os.environ, PYTHONPATH=str(repo) + os.pathsep + os.environ.get("PYTHONPATH", ""))
+        self.proc = subprocess.Popen(cmd, cwd=str(repo), env=env, stdout=self._log, stderr=subprocess.STDOUT,
+                                     text=True)
+        deadline = time.monotonic() + timeout
+        self.info = None
+        while time.monotonic() < deadline:
+            if self.ready_file.exists():
+                import json
+
+                try:
+                    self.info = json.loads(self.ready_file.read_text())
+                    break
+                except ValueError:
+                    pass
+            if self.proc.poll() is not None:
+                break
+            time.sleep(0.05)
+        if self.info is None:
+            self.close()
+            raise RuntimeError(f"emulate-ur did not become ready: {self.log()}")
+        self.ports = self.info["ports"]
+        self.imu_url = self.info.get("imu_url")
+
+    @property
+    def pid(self) -> int:
+        return self.proc.pid
+
+    def log(self) -> str:
+        self._log.flush()
+        return self.log_path.read_text()
+
+    def dashboard(self, line: str, timeout: float = 5.0) -> str:
+        """Send one dashboard command, return the reply line (after the welcome banner)."""
+        import socket
+
+        with socket.create_connection((self.host, self.ports["dashboard"]), timeout=timeout) as s:
+            f = s.makefile("rw", encoding="utf-8", newline="\n")
+            f.readline()  # the banner
+            f.write(line + "\n")
+            f.flush()
+            return f.readline().strip()
+
+    def kill(self) -> None:
+        """SIGKILL: the controller vanishes (a power cut, a crashed controller)."""
+        if self.proc.poll() is None:
+            self.proc.kill()
+            self.proc.wait(10)
+
+    def close(self) -> int:
+        import signal
+        import subprocess
+
+        if self.proc.poll() is None:
+            self.proc.send_signal(signal.SIGINT)
+            try:
+                self.proc.wait(10)
+            except subprocess.TimeoutExpired:
+                self.proc.kill()
+                self.proc.wait(5)
+        self._log.close()
+        if self._tmp is not None:
+            self._tmp.cleanup()
+        return self.proc.returncode
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.close()
+
+
+__all__ = ["EmulatedBench", "EmulatorProcess", "ImuLineWriter"]

@@ -46,7 +46,7 @@ import numpy as np
 from bridge.safety import SafetyConfig, check_address_armed, is_loopback
 from twin.control.config import ControllerConfig, Workcell
 from twin.model.gait import GaitConfig
-from twin.robot.interfaces import RobotMode, RuntimeState, SafetyMode
+from twin.robot.interfaces import RobotError, RobotMode, RuntimeState, SafetyMode
 
 #: the arm counts as at the start pose within this (largest joint difference, rad): nothing to approach
 START_TOLERANCE = 0.01
@@ -67,6 +67,7 @@ class LiveRunConfig:
     approach_accel: float = 0.3  # rad/s^2
     imu_check: float = 1.0  # s of IMU samples read before motion (rate, calibration)
     release_timeout: float | None = None  # s waiting for the hand to let go (default the supervisor's 120)
+    imu_timeout: float | None = None  # s of IMU silence that stops the arm (default the supervisor's 0.03)
     max_time: float | None = None  # s after the start before the walk is stopped (default from the steps)
     dry_run_first: bool = False
     seed: int = 0  # the dry run's simulated IMU
@@ -111,6 +112,8 @@ def controller_config(cfg: LiveRunConfig) -> ControllerConfig:
     sup = SupervisorConfig()
     if cfg.release_timeout is not None:
         sup = dataclasses.replace(sup, release_timeout=cfg.release_timeout)
+    if cfg.imu_timeout is not None:
+        sup = dataclasses.replace(sup, imu_timeout=cfg.imu_timeout)
     return ControllerConfig(gait=cfg.gait, workcell=workcell, supervisor=sup, preset=scene.preset,
                             damping=scene.damping)
 
@@ -431,6 +434,8 @@ def run_live(cfg: LiveRunConfig, out: str | Path, *, report: Callable[[str], Non
     finally:
         try:
             robot.stop()
+        except RobotError:  # the link is gone: the program's watchdog has stopped the arm
+            pass
         finally:
             robot.close()
             imu_stats = imu.stats()
@@ -446,7 +451,7 @@ def run_live(cfg: LiveRunConfig, out: str | Path, *, report: Callable[[str], Non
                                  "link_losses": imu_stats.link_losses}
                 s["robot_link"] = {"hold_refreshes": robot.hold_refreshes, "watchdog_trips": robot.watchdog_trips,
                                    "scaled": robot.filter.scaled, "rejected": robot.filter.rejected,
-                                   "faults_seen": list(robot.faults_seen)}
+                                   "faults_seen": list(robot.faults_seen), "timing": robot.timing.figures()}
                 if result.stopped_because in ("robot_error",):
                     s["recover"] = recovery_advice(result.message)
                 s.update(summary)

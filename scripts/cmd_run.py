@@ -49,6 +49,10 @@ def add_arguments(p) -> None:
                    help="raise the safety filter's TCP speed cap, m/s (default 0.5)")
     p.add_argument("--release-timeout", type=v.number(1.0, 3600.0, unit="s"), default=None,
                    help="hand start: how long the controller waits for the release, s (default 120)")
+    p.add_argument("--imu-timeout", type=v.number(0.0, 1.0, lo_open=True, unit="s"), default=None,
+                   help="IMU silence that stops the arm, s (default 0.03: three of the BNO055's samples; the arm is "
+                        "at rest about 45 ms later). A rehearsal on a loaded machine may need 0.06: the emulator's "
+                        "IMU stream then arrives in bursts")
     p.add_argument("--max-time", type=v.number(1.0, 36000.0, unit="s"), default=None,
                    help="stop the walk after this long, s (default: from the steps)")
     p.add_argument("--out", default=None, metavar="RUN_DIR", help="run folder (default runs/live-<time>)")
@@ -97,15 +101,16 @@ def run(args) -> int:
     cfg = LiveRunConfig(gait=gait, robot=args.robot, imu=args.imu, armed=args.arm, mount=args.mount, workcell=workcell,
                         start_xy=tuple(args.start_xy) if args.start_xy else None, speed_fraction=args.speed_fraction,
                         tcp_speed_max=args.tcp_speed_max, release_timeout=args.release_timeout,
+                        imu_timeout=args.imu_timeout,
                         max_time=args.max_time, dry_run_first=args.dry_run_first, seed=args.seed)
     report = (lambda line: print(line, file=sys.stderr, flush=True)) if args.json else \
         (lambda line: print(line, flush=True))
     try:
         res = run_live(cfg, out, report=report, confirm=_confirm(args), progress=not (args.quiet or args.json),
                        plots=not args.no_plots)
-    except NotArmed as exc:
-        raise UsageError("--arm", f"{args.robot} is not a loopback address: a live run moves it; pass --arm after "
-                                  f"checking the cell is clear ({exc})") from None
+    except NotArmed:
+        raise UsageError("--arm", f"{args.robot} is not a loopback address: a live run moves that robot; pass --arm "
+                                  f"after checking the cell is clear (nothing was sent)") from None
     except LiveRunRefused as exc:
         raise UsageError(exc.flag, str(exc).split(": ", 1)[-1]) from None
     except RobotError as exc:

@@ -43,6 +43,7 @@ one of its threads): the program's STALE fault and the controller watchdog stop 
 from __future__ import annotations
 
 import threading
+import time
 from typing import Sequence
 
 from bridge.rtde import script as rs
@@ -92,6 +93,64 @@ def period_for_version(version: Sequence[int] | None) -> float:
     return CB3_PERIOD if major <= 3 else E_SERIES_PERIOD
 
 
+class LinkTiming:
+    """The servo stream's timing, host side (time.monotonic), one entry per data package while servoing:
+
+    arrival   the package's arrival interval (the loop's period as the host sees it)
+    timestamp the controller's own timestamp interval (its period, as it published it)
+    response  from the package's arrival (sync() returned) to the servo_j answering it being sent
+    late      the package of period n+1 carries in LAST_COUNTER the counter the program read in period n+1: the
+              command answering package n if it came in time, else an older one (that command missed its
+              period: the program re-used the previous target). `late` counts such packages; `late_run` is the
+              longest run of them in a row (periods without a fresh command)
+    """
+
+    def __init__(self):
+        self.arrival: list[float] = []
+        self.timestamp: list[float] = []
+        self.response: list[float] = []
+        self.late = 0
+        self.on_time = 0
+        self.late_run = 0
+        self._run = 0
+        self._t_pkg: float | None = None
+        self._ts: float | None = None
+        self._answer: int | None = None  # the counter of the command answering the previous package
+
+    def on_package(self, t: float, timestamp: float, last_counter: int, servoing: bool) -> None:
+        if servoing and self._t_pkg is not None:
+            self.arrival.append(t - self._t_pkg)
+            self.timestamp.append(timestamp - self._ts)
+            if self._answer is not None:
+                if last_counter < self._answer:
+                    self.late += 1
+                    self._run += 1
+                    self.late_run = max(self.late_run, self._run)
+                else:
+                    self.on_time += 1
+                    self._run = 0
+        self._t_pkg, self._ts = t, timestamp
+        self._answer = None
+
+    def on_servo(self, t: float, counter: int) -> None:
+        if self._answer is None and self._t_pkg is not None:
+            self.response.append(t - self._t_pkg)
+        self._answer = counter
+
+    def figures(self) -> dict:
+        """p50 / p99 / max of each interval, ms; the late commands' count and fraction."""
+        import numpy as np
+
+        out: dict = {"packages": len(self.arrival)}
+        for name in ("arrival", "timestamp", "response"):
+            a = np.asarray(getattr(self, name), dtype=float) * 1e3
+            out[f"{name}_ms"] = ({"p50": float(np.percentile(a, 50)), "p99": float(np.percentile(a, 99)),
+                                  "max": float(a.max())} if a.size else None)
+        n = self.late + self.on_time
+        out.update(late=self.late, late_fraction=self.late / n if n else None, late_run=self.late_run)
+        return out
+
+
 class RtdeRobot(StreamingRobot):
     """The Robot interface over RTDE. See the module docstring."""
 
@@ -136,6 +195,7 @@ class RtdeRobot(StreamingRobot):
         self._holding = False  # the last two servo_j targets were equal (the arm held still)
         self._last_servo_t = 0.0
         self.hold_refreshes = 0  # registers re-sent by the keepalive while the controller was busy holding
+        self.timing = LinkTiming()
         self._lock = threading.Lock()
         self._counter = 0
         self._mode = rs.MODE_IDLE
@@ -300,6 +360,8 @@ class RtdeRobot(StreamingRobot):
             raise
         st = self._to_state(pkg)
         self._state = st
+        self.timing.on_package(time.monotonic(), float(pkg["timestamp"]), int(pkg[rs.OUT_LAST_COUNTER_NAME]),
+                               self._mode == rs.MODE_SERVO)
         try:
             check_state(st)
         except RobotError:
@@ -336,6 +398,7 @@ class RtdeRobot(StreamingRobot):
         with self._lock:
             self._holding = self.hold_grace > 0 and self._mode == rs.MODE_SERVO and cmd == self._target
             self._send_locked(rs.MODE_SERVO, cmd)
+            self.timing.on_servo(time.monotonic(), self._counter)
             self._target = cmd
             self._last_servo_t = self.clock.now()
             self.filter.watchdog.feed(self._last_servo_t)

@@ -1,0 +1,198 @@
+"""An emulated live run on one machine, measured: `rockwalk emulate-ur --scene --hand` in its own process (the
+twin as the bench: the UR10 over RTDE on 127.0.x.y, the scene's simulated BNO055 streamed as $RWIMU over TCP or a
+pty), and `rockwalk run`'s library (bridge.live_run.run_live) in this one, over real sockets, in real time.
+
+    PYTHONPATH=. python benchmarks/bench_live.py --rate 125 --steps 20 [--pty] [--busy 2] [--dry-run-first]
+
+Figures printed:
+  walk        steps, why it stopped, A' displacement as the controller tracks it (the arm's hole), speed, the
+              estimated amplitude (mean +- sd after step 3) against the commanded one
+  truth       what the emulator's world did (its --truth file): the apex foot's true displacement, the largest
+              |phi| (no fall: below the supervisor's 40 deg)
+  dry run     (--dry-run-first) the same settings in the twin (bridge.dry_run), its figures, and live / dry
+  events      per relocation: its start against the zero it was planned for (t_start - t_zero, ms), how early
+              the zero was predicted (t_zero - detection, ms), and the zero's estimated time (est_phi_dot's sign
+              change in signals.csv) against the planned t_zero
+  loop        the controller loop's period as the host sees it (signals' t intervals), its compute per period,
+              the servo stream (bridge.rtde.backend.LinkTiming: package arrival interval, package -> servo_j
+              response, commands that missed their period), p50 / p99 / max
+  --busy N    N processes spinning on the CPU during the run (the machine's own load comes on top: load average
+              printed)
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import os
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+REPO = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(REPO))
+
+from bridge.emulated_bench import EmulatorProcess  # noqa: E402
+from bridge.live_run import LiveRunConfig, run_live  # noqa: E402
+from twin.model.gait import load_gait  # noqa: E402
+from twin.runs.folder import RunFolder  # noqa: E402
+
+
+def free_host() -> str:
+    import socket
+
+    for n in range(2, 250):
+        host = f"127.0.8.{n}"
+        ok = True
+        for port in (30004, 29999, 30003):
+            s = socket.socket()
+            try:
+                s.bind((host, port))
+            except OSError:
+                ok = False
+            finally:
+                s.close()
+        if ok:
+            return host
+    raise RuntimeError("no free loopback address")
+
+
+def pct(a, scale=1.0) -> str:
+    a = np.asarray(a, dtype=float) * scale
+    if a.size == 0:
+        return "n/a"
+    return f"p50 {np.percentile(a, 50):.2f}, p99 {np.percentile(a, 99):.2f}, max {a.max():.2f}"
+
+
+def truth_figures(path: Path) -> dict:
+    d = np.genfromtxt(path, delimiter=",", names=True)
+    apex = np.column_stack([d["apex_x"], d["apex_y"]])
+    return {"displacement_m": float(np.hypot(*(apex[-1] - apex[0]))), "phi_max_deg": float(np.degrees(
+        np.max(np.abs(d["phi"])))), "seconds": float(d["t"][-1] - d["t"][0])}
+
+
+def event_timing(run: RunFolder) -> dict:
+    ev = run.events
+    sig = run.signals
+    t = np.asarray(sig["t"], dtype=float)
+    phid = np.asarray(sig["est_phi_dot"], dtype=float)
+    ok = np.isfinite(phid)
+    t, phid = t[ok], phid[ok]
+    crossings = t[1:][np.sign(phid[1:]) != np.sign(phid[:-1])]
+    zeros = {round(e["t_zero"], 6): e for e in ev if e.get("event") == "zero_velocity"}
+    start_lag, lead, est_err = [], [], []
+    for e in ev:
+        if e.get("event") != "relocation":
+            continue
+        start_lag.append(e["t_start"] - e["t_zero"])
+        z = zeros.get(round(e["t_zero"], 6))
+        if z is not None:
+            lead.append(e["t_zero"] - z["t"])
+        if crossings.size:
+            est_err.append(e["t_zero"] - crossings[np.argmin(np.abs(crossings - e["t_zero"]))])
+    return {"relocations": len(start_lag), "start_minus_zero_ms": np.array(start_lag) * 1e3,
+            "prediction_lead_ms": np.array(lead) * 1e3, "zero_vs_estimated_ms": np.array(est_err) * 1e3}
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--rate", type=int, choices=(125, 500), default=125)
+    ap.add_argument("--steps", type=int, default=20)
+    ap.add_argument("--gait", default="default")
+    ap.add_argument("--pty", action="store_true", help="the IMU over a pty (default: socket:// over TCP)")
+    ap.add_argument("--busy", type=int, default=0, help="spinning processes during the run")
+    ap.add_argument("--imu-timeout", type=float, default=None, help="s (default the supervisor's 0.03)")
+    ap.add_argument("--dry-run-first", action="store_true")
+    ap.add_argument("--out", default=None, help="run folder (default: a temporary one, removed)")
+    ap.add_argument("--json", default=None, metavar="FILE", help="also write the figures as JSON")
+    a = ap.parse_args(argv)
+    host = free_host()
+    version = "5.11" if a.rate == 500 else "3.15"
+    tmp = tempfile.TemporaryDirectory(prefix="bench-live-")
+    work = Path(tmp.name)
+    out = Path(a.out) if a.out else work / "run"
+    truth = work / "truth.csv"
+    imu_flags = ["--imu-pty"] if a.pty else ["--imu-tcp", "0"]
+    print(f"emulated live run: {a.gait} gait, {a.steps} steps, {a.rate} Hz (controller {version}), IMU over "
+          f"{'a pty' if a.pty else 'TCP'}, {host}; {os.cpu_count()} cores, load average {os.getloadavg()[0]:.2f}"
+          f", {a.busy} busy processes", flush=True)
+    busy = [subprocess.Popen([sys.executable, "-c", "while True: pass"]) for _ in range(a.busy)]
+    emu = None
+    try:
+        emu = EmulatorProcess(host, "--hand", *imu_flags, "--controller-version", version, "--gait", a.gait,
+                              "--steps", str(a.steps), "--truth", str(truth), workdir=work)
+        gait = load_gait(a.gait).with_(steps=a.steps)
+        cfg = LiveRunConfig(gait=gait, robot=host, imu=emu.imu_url, imu_timeout=a.imu_timeout,
+                            dry_run_first=a.dry_run_first)
+        t0 = time.monotonic()
+        res = run_live(cfg, out, report=lambda line: print("  | " + line, flush=True), confirm=lambda q: True,
+                       plots=False)
+        wall = time.monotonic() - t0
+    finally:
+        if emu is not None:
+            emu.close()
+        for p in busy:
+            p.kill()
+            p.wait()
+    load = os.getloadavg()[0]
+    s = res.summary
+    run = RunFolder(out)
+    tr = truth_figures(truth)
+    et = event_timing(run)
+    sig = run.signals
+    ts = np.asarray(sig["t"], dtype=float)
+    cost = np.asarray(res.controller.cost_per_period_s)
+    lt = s["robot_link"]["timing"]
+    fig = {"rate_hz": a.rate, "steps": s["steps"], "stopped_because": s["stopped_because"],
+           "apex_displacement_m": s["displacement_m"], "duration_s": s["duration_s"], "speed_cm_s": s["speed_cm_s"],
+           "amplitude_deg_mean": s["amplitude_deg_mean"], "amplitude_deg_sd": s["amplitude_deg_sd"],
+           "commanded_deg": math.degrees(gait.rock), "truth": tr, "wall_s": wall, "load_after": load,
+           "imu_link": s["imu_link"], "robot_link": s["robot_link"],
+           "loop_interval_ms": {"p50": float(np.percentile(np.diff(ts) * 1e3, 50)),
+                                "p99": float(np.percentile(np.diff(ts) * 1e3, 99)),
+                                "max": float(np.max(np.diff(ts) * 1e3))},
+           "compute_ms": {"p50": float(np.percentile(cost * 1e3, 50)), "p99": float(np.percentile(cost * 1e3, 99)),
+                          "max": float(cost.max() * 1e3)}}
+    print(f"walk: {s['steps']} steps, stopped because {s['stopped_because']}"
+          + (f" ({s.get('message')})" if s.get("fault") else ""))
+    print(f"  A' (controller) {s['displacement_m']:.3f} m in {s['duration_s']:.1f} s = {s['speed_cm_s']:.2f} cm/s; "
+          f"amplitude {s['amplitude_deg_mean']:.2f} +- {s['amplitude_deg_sd']:.2f} deg (estimated; commanded "
+          f"{math.degrees(gait.rock):.1f})")
+    print(f"truth (emulator's world): apex foot moved {tr['displacement_m']:.3f} m, largest |phi| "
+          f"{tr['phi_max_deg']:.1f} deg ({'no fall' if tr['phi_max_deg'] < 40 else 'FELL'})")
+    dry = s.get("dry_run")
+    if dry:
+        fig["dry_run"] = dry
+        r_apex = s["displacement_m"] / dry["apex_displacement_m"] if dry["apex_displacement_m"] else math.nan
+        r_true = tr["displacement_m"] / dry["displacement_m"] if dry["displacement_m"] else math.nan
+        r_speed = s["speed_cm_s"] / dry["speed_cm_s"] if dry["speed_cm_s"] else math.nan
+        fig["live_over_dry"] = {"apex_displacement": r_apex, "true_displacement": r_true, "speed": r_speed}
+        print(f"dry run (same settings): {dry['steps']} steps, true {dry['displacement_m']:.3f} m, A' "
+              f"{dry['apex_displacement_m']:.3f} m, {dry['speed_cm_s']:.2f} cm/s, amplitude "
+              f"{dry['amplitude_deg_mean']:.2f} +- {dry['amplitude_deg_sd']:.2f} deg (true)")
+        print(f"  live / dry: A' {r_apex:.3f}, true displacement {r_true:.3f}, speed {r_speed:.3f}")
+    print(f"events: {et['relocations']} relocations; start - planned zero (ms) {pct(et['start_minus_zero_ms'])}; "
+          f"zero predicted ahead by (ms) {pct(et['prediction_lead_ms'])}; planned zero - estimated zero (ms) "
+          f"{pct(et['zero_vs_estimated_ms'])}")
+    fig["events"] = {k: (v.tolist() if isinstance(v, np.ndarray) else v) for k, v in et.items()}
+    print(f"loop: period seen by the host (ms) {pct(np.diff(ts), 1e3)}; compute per period (ms) {pct(cost, 1e3)}")
+    print(f"  servo stream: {lt['packages']} packages; arrival interval (ms) p50 {lt['arrival_ms']['p50']:.2f}, "
+          f"p99 {lt['arrival_ms']['p99']:.2f}, max {lt['arrival_ms']['max']:.2f}; package -> servo_j (ms) p50 "
+          f"{lt['response_ms']['p50']:.2f}, p99 {lt['response_ms']['p99']:.2f}, max {lt['response_ms']['max']:.2f}; "
+          f"commands that missed their period: {lt['late']} ({100 * (lt['late_fraction'] or 0):.2f} %), at most "
+          f"{lt['late_run']} in a row; safety filter scaled {s['robot_link']['scaled']}")
+    il = s["imu_link"]
+    print(f"  IMU: {il['samples']} samples, {il['bad']} bad, {il['dropped']} dropped; wall {wall:.1f} s, load "
+          f"average after {load:.2f}")
+    if a.json:
+        Path(a.json).write_text(json.dumps(fig, indent=1, default=float))
+    tmp.cleanup()
+    return 0 if s["stopped_because"] in ("steps", "goal") else 1
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,254 @@
+"""The live run rehearsed on one machine (issue 10): `rockwalk emulate-ur --scene --hand` in its own process (the
+twin as the bench: a UR10 over RTDE on 127.0.x.y, the scene's simulated BNO055 as $RWIMU over TCP or a pty) and
+bridge.live_run.run_live / `rockwalk run` as the client, over real sockets, in real time. A short walk end to end,
+and the safety paths: a dropped RTDE link, the IMU link lost, a protective stop, Ctrl-C; refusals before any
+motion (no arming flag for a non-loopback robot, a robot that refuses, an IMU URL that does not open).
+
+Lean: 125 Hz (a CB3 controller), 3 steps. The walk itself (within 10 % of the dry run over 20 steps, 125 and 500
+Hz, loop timing) is measured by benchmarks/bench_live.py, not here."""
+from __future__ import annotations
+
+import math
+import os
+import signal
+import subprocess
+import sys
+import threading
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from bridge.emulated_bench import EmulatorProcess
+from bridge.live_run import LiveRunConfig, LiveRunRefused, run_live
+from rtde_fixtures import loopback_host
+from scripts import rockwalk
+from twin.model.gait import load_gait
+from twin.robot.interfaces import ImuError
+from twin.runs.folder import RunFolder
+
+REPO = Path(__file__).resolve().parents[2]
+STEPS = 3
+CB3 = ("--controller-version", "3.15")  # 125 Hz
+# the IMU silence limit of the walks below that are not about the IMU: a shared, loaded test machine delivers the
+# emulator's 100 Hz stream in bursts; the IMU-loss test keeps the real bench's 0.03 s
+RELAXED_IMU = 0.15
+RUN_FILES = ("config.toml", "signals.csv", "events.jsonl", "summary.json")
+
+
+def _gait(steps: int = STEPS):
+    return load_gait("default").with_(steps=steps)
+
+
+def _emulator(tmp_path, *flags, steps: int = STEPS, truth: bool = False) -> EmulatorProcess:
+    extra = ["--truth", str(tmp_path / "truth.csv")] if truth else []
+    return EmulatorProcess(loopback_host(), "--hand", "--imu-tcp", "0", *CB3, "--steps", str(steps), *extra, *flags,
+                           workdir=tmp_path)
+
+
+def _complete(out: Path) -> RunFolder:
+    for name in RUN_FILES:
+        assert (out / name).exists(), f"{name} missing from the run folder"
+    run = RunFolder(out)
+    assert run.summary is not None
+    return run
+
+
+def _when_event(out: Path, kind: str, action, timeout: float = 60.0) -> threading.Thread:
+    """Call action() (in a thread) once the run folder's events.jsonl holds an event of `kind`."""
+
+    def watch():
+        deadline = time.monotonic() + timeout
+        f = out / "events.jsonl"
+        while time.monotonic() < deadline:
+            if f.exists() and f'"event": "{kind}"' in f.read_text():
+                action()
+                return
+            time.sleep(0.01)
+
+    th = threading.Thread(target=watch, daemon=True)
+    th.start()
+    return th
+
+
+def _joint_speed(run: RunFolder) -> tuple[np.ndarray, np.ndarray]:
+    sig = run.signals
+    t = np.asarray(sig["t"], dtype=float)
+    q = np.column_stack([np.asarray(sig[f"q{i}"], dtype=float) for i in range(6)])
+    qd = np.max(np.abs(np.diff(q, axis=0)), axis=1) / np.maximum(np.diff(t), 1e-6)
+    return t[1:], qd
+
+
+def _fault(run: RunFolder) -> dict:
+    faults = run.events_of("fault")
+    assert faults, f"no fault event: {[e['event'] for e in run.events]}"
+    return faults[0]
+
+
+# ---- the walk ------------------------------------------------------------------------------------------------
+def test_short_emulated_live_run_walks_and_writes_the_run_folder(tmp_path):
+    """3 steps, hand start, 125 Hz over TCP: the controller walks the emulator's object forward and the run folder
+    is the dry run's; the emulator's own world (its truth file) shows the object walked and did not fall."""
+    out = tmp_path / "run"
+    with _emulator(tmp_path, truth=True) as emu:
+        res = run_live(LiveRunConfig(gait=_gait(), robot=emu.host, imu=emu.imu_url, imu_timeout=RELAXED_IMU), out,
+                       report=lambda line: None, confirm=None, plots=False)
+    s = res.summary
+    assert s["stopped_because"] == "steps", s.get("message")
+    assert s["steps"] == STEPS
+    run = _complete(out)
+    assert run.config["kind"] == "live-run" and run.config["rate_hz"] == 125.0
+    kinds = [e["event"] for e in run.events]
+    for k in ("checks", "start", "release", "zero_velocity", "relocation"):
+        assert k in kinds
+    assert len(run.events_of("relocation")) == STEPS - 1  # the last step ends the walk (as in the dry run)
+    assert res.checks["controller_version"].startswith("3.15") and res.checks["rate_hz"] == 125.0
+    assert 90.0 <= res.checks["imu"]["rate_hz"] <= 110.0
+    truth = np.genfromtxt(tmp_path / "truth.csv", delimiter=",", names=True)
+    moved = math.hypot(truth["apex_x"][-1] - truth["apex_x"][0], truth["apex_y"][-1] - truth["apex_y"][0])
+    # walked forward (the predicted walk is ~25 mm a step), along +x (heading 0), and never near a fall
+    assert moved > 0.5 * s["predicted_displacement_m"], (moved, s["predicted_displacement_m"])
+    assert truth["apex_x"][-1] - truth["apex_x"][0] > 0.0
+    assert np.max(np.abs(truth["phi"])) < math.radians(30.0)
+    # the controller's own figure of the walk (the arm's hole) agrees with the world's to a few mm a step
+    assert abs(s["displacement_m"] - moved) < 0.01 * STEPS, (s["displacement_m"], moved)
+    timing = s["robot_link"]["timing"]
+    assert timing["packages"] > 100 and timing["arrival_ms"]["p50"] == pytest.approx(8.0, abs=1.0)
+
+
+# ---- refusals before any motion ---------------------------------------------------------------------------------
+def test_non_loopback_robot_without_arm_is_refused_before_connecting(capsys):
+    rc = rockwalk.main(["run", "--robot", "192.0.2.10", "--imu", "socket://127.0.0.1:9", "--steps", "3"])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert rc == 2 and len(err) == 1
+    assert "--arm" in err[0] and "192.0.2.10" in err[0] and "Traceback" not in err[0]
+
+
+def test_robot_that_refuses_the_connection_is_one_line(capsys):
+    host = loopback_host()  # nothing listens there
+    rc = rockwalk.main(["run", "--robot", host, "--imu", "socket://127.0.0.1:9", "--steps", "3"])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert rc == 2 and len(err) == 1 and err[0].startswith("rockwalk run: error: --robot")
+    assert host in err[0]
+
+
+def test_imu_url_that_does_not_open_is_refused_and_nothing_moves(tmp_path, capsys):
+    with _emulator(tmp_path) as emu:
+        dead = f"socket://{emu.host}:9"  # closed port on the emulator's address
+        with pytest.raises(ImuError):
+            run_live(LiveRunConfig(gait=_gait(), robot=emu.host, imu=dead), tmp_path / "a", report=lambda line: None)
+        rc = rockwalk.main(["run", "--robot", emu.host, "--imu", dead, "--steps", "3", "--out", str(tmp_path / "b")])
+        err = capsys.readouterr().err.strip().splitlines()
+        assert rc == 2 and len(err) == 1 and err[0].startswith("rockwalk run: error: --imu"), err
+        # a gait that declares more speed than the safety filter allows is refused after the checks, before motion
+        with pytest.raises(LiveRunRefused, match="--speed-fraction"):
+            run_live(LiveRunConfig(gait=load_gait("brisk").with_(steps=3), robot=emu.host, imu=emu.imu_url),
+                     tmp_path / "c", report=lambda line: None)
+        assert not (tmp_path / "a").exists() and not (tmp_path / "b").exists()
+        assert "the hand released" not in emu.log()
+
+
+# ---- faults over the wire ------------------------------------------------------------------------------------
+def test_emulator_killed_mid_gait_stops_the_run_with_its_folder_complete(tmp_path):
+    out = tmp_path / "run"
+    killed = {}
+    with _emulator(tmp_path, steps=20) as emu:
+        def kill():
+            emu.kill()  # SIGKILL, then waits for the process to be gone (its sockets closed by the kernel)
+            killed["t"] = time.monotonic()
+
+        watcher = _when_event(out, "relocation", kill)
+        res = run_live(LiveRunConfig(gait=_gait(20), robot=emu.host, imu=emu.imu_url, imu_timeout=RELAXED_IMU),
+                       out, report=lambda line: None, plots=False)
+        watcher.join(15)
+    assert "t" in killed, res.summary.get("message")
+    s = res.summary
+    assert s["stopped_because"] == "robot_error" and s["fault"], s
+    assert "RTDE" in s["message"] or "link" in s["message"].lower()
+    assert "recover" in s and "start `rockwalk run` again" in s["recover"]
+    run = _complete(out)
+    fault = _fault(run)
+    # the link's loss is seen at once (the socket closes with the process): within two 8 ms periods of the
+    # process being gone (or before: the client may see the reset before this thread sees the process reaped)
+    assert fault["t"] - killed["t"] < 2 * 0.008, fault["t"] - killed["t"]
+
+
+def test_imu_link_lost_stops_the_arm_within_100_ms(tmp_path):
+    """The emulator's IMU stream stops mid-gait (dashboard `emulator imu stop`): the controller stops the arm on
+    the bench's silence limit (0.03 s), and the arm (as the robot reports it) is at rest within 100 ms of the last
+    sample."""
+    out = tmp_path / "run"
+    sent = {}
+    with _emulator(tmp_path, steps=20) as emu:
+        def imu_stop():
+            sent["t"] = time.monotonic()
+            sent["reply"] = emu.dashboard("emulator imu stop")
+
+        watcher = _when_event(out, "relocation", imu_stop)
+        res = run_live(LiveRunConfig(gait=_gait(20), robot=emu.host, imu=emu.imu_url), out,
+                       report=lambda line: None, plots=False)
+        watcher.join(15)
+    s = res.summary
+    assert sent.get("reply") == "emulator: IMU stream off", s.get("message")
+    assert s["stopped_because"] == "imu_silent", s.get("message")
+    run = _complete(out)
+    fault = _fault(run)
+    assert fault["t"] > sent["t"], "the IMU fell silent before the stream was stopped (a loaded machine?)"
+    silent = float(fault["message"].split("silent for ")[1].split(" s")[0])
+    last_sample = fault["t"] - silent
+    t, qd = _joint_speed(run)
+    after = (t > fault["t"]) & (qd < 0.01)
+    assert after.any()
+    t_rest = t[after][0]
+    assert t_rest - last_sample < 0.100, (t_rest - last_sample, silent)
+    assert np.all(qd[t > t_rest + 0.05] < 0.02)  # and it stays there
+
+
+def test_protective_stop_mid_gait_is_a_clean_abort_with_recovery_advice(tmp_path):
+    out = tmp_path / "run"
+    with _emulator(tmp_path, steps=20) as emu:
+        _when_event(out, "relocation", lambda: emu.dashboard("emulator protective stop"))
+        res = run_live(LiveRunConfig(gait=_gait(20), robot=emu.host, imu=emu.imu_url, imu_timeout=RELAXED_IMU),
+                       out, report=lambda line: None, plots=False)
+    s = res.summary
+    assert s["stopped_because"] == "robot_error" and "protective" in s["message"].lower(), s.get("message")
+    assert "unlock protective stop" in s["recover"]
+    _complete(out)
+
+
+def test_sigint_stops_the_arm_and_keeps_the_run_folder(tmp_path):
+    """`rockwalk run` as a user runs it, Ctrl-C (SIGINT) mid-gait: the arm stopped, exit 1, the run folder
+    complete (summary.json says interrupted)."""
+    out = tmp_path / "run"
+    with _emulator(tmp_path, steps=20) as emu:
+        cmd = [sys.executable, "-m", "scripts.rockwalk", "run", "--robot", emu.host, "--imu", emu.imu_url,
+               "--steps", "20", "--imu-timeout", str(RELAXED_IMU), "--out", str(out), "--quiet", "--no-plots"]
+        proc = subprocess.Popen(cmd, cwd=str(REPO), env=dict(os.environ, PYTHONPATH=str(REPO)),
+                                stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+        _when_event(out, "relocation", lambda: proc.send_signal(signal.SIGINT), timeout=90)
+        try:
+            stdout, stderr = proc.communicate(timeout=120)
+        finally:
+            if proc.poll() is None:
+                proc.kill()
+    assert proc.returncode == 1, (stdout, stderr)
+    assert "Traceback" not in stderr
+    run = _complete(out)
+    assert run.summary["stopped_because"] == "interrupted"
+    assert "interrupted" in stdout
+    t, qd = _joint_speed(run)
+    stop = _fault(run)["t"] if run.events_of("fault") else None
+    t_stop = stop if stop is not None else next(e["t"] for e in run.events if e["event"] == "phase"
+                                                and e.get("phase") in ("finish", "abort"))
+    assert np.all(qd[t > t_stop + 0.2] < 0.02)  # the arm at rest after the stop ramp
+
+
+def test_dashboard_commands_of_the_emulated_bench(tmp_path):
+    with _emulator(tmp_path, "--release-after", "0") as emu:
+        assert emu.dashboard("emulator imu stop") == "emulator: IMU stream off"
+        assert emu.dashboard("emulator imu start") == "emulator: IMU stream on"
+        assert emu.dashboard("emulator release") == "emulator: releasing the object"
+        time.sleep(0.3)
+        assert emu.dashboard("emulator release").startswith("emulator: nothing to release")
+        assert emu.dashboard("robotmode") == "Robotmode: RUNNING"
