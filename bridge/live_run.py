@@ -362,6 +362,7 @@ def run_live(cfg: LiveRunConfig, out: str | Path, *, report: Callable[[str], Non
         dry = None
         if cfg.dry_run_first:
             report("dry run of the identical settings first (bridge.dry_run) ...")
+            out.mkdir(exist_ok=True)  # the dry run's folder goes inside the live run's
             rate = int(round(1.0 / robot.period))
             dry = run_dry(DryRunConfig(gait=gait, rate=rate, start_xy=start_xy, seed=cfg.seed), out / "dry-run",
                           progress=False, plots=plots)
