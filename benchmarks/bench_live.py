@@ -36,7 +36,7 @@ import numpy as np
 REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
 
-from bridge.emulated_bench import EmulatorProcess  # noqa: E402
+from bridge.emulated_bench import EmulatorProcess, truth_walk  # noqa: E402
 from bridge.live_run import LiveRunConfig, run_live  # noqa: E402
 from twin.model.gait import load_gait  # noqa: E402
 from twin.runs.folder import RunFolder  # noqa: E402
@@ -66,13 +66,6 @@ def pct(a, scale=1.0) -> str:
     if a.size == 0:
         return "n/a"
     return f"p50 {np.percentile(a, 50):.2f}, p99 {np.percentile(a, 99):.2f}, max {a.max():.2f}"
-
-
-def truth_figures(path: Path) -> dict:
-    d = np.genfromtxt(path, delimiter=",", names=True)
-    apex = np.column_stack([d["apex_x"], d["apex_y"]])
-    return {"displacement_m": float(np.hypot(*(apex[-1] - apex[0]))), "phi_max_deg": float(np.degrees(
-        np.max(np.abs(d["phi"])))), "seconds": float(d["t"][-1] - d["t"][0])}
 
 
 def event_timing(run: RunFolder) -> dict:
@@ -141,7 +134,7 @@ def main(argv=None) -> int:
     load = os.getloadavg()[0]
     s = res.summary
     run = RunFolder(out)
-    tr = truth_figures(truth)
+    tr = truth_walk(truth, res.controller, res.link_timing)
     et = event_timing(run)
     sig = run.signals
     ts = np.asarray(sig["t"], dtype=float)
@@ -159,22 +152,27 @@ def main(argv=None) -> int:
                           "max": float(cost.max() * 1e3)}}
     print(f"walk: {s['steps']} steps, stopped because {s['stopped_because']}"
           + (f" ({s.get('message')})" if s.get("fault") else ""))
-    print(f"  A' (controller) {s['displacement_m']:.3f} m in {s['duration_s']:.1f} s = {s['speed_cm_s']:.2f} cm/s; "
+    print(f"  A' (controller, zigzag-free) {s['displacement_m']:.3f} m over {s['apex_span_s']:.1f} s = {s['speed_cm_s']:.2f} cm/s; "
           f"amplitude {s['amplitude_deg_mean']:.2f} +- {s['amplitude_deg_sd']:.2f} deg (estimated; commanded "
           f"{math.degrees(gait.rock):.1f})")
-    print(f"truth (emulator's world): apex foot moved {tr['displacement_m']:.3f} m, largest |phi| "
+    print(f"truth (emulator's world, its clock): disk centre moved {tr['displacement_m']:.3f} m from the release to "
+          f"the last step zero in {tr.get('duration_s', 0):.1f} s ({tr.get('speed_cm_s', 0):.2f} cm/s); largest |phi| "
           f"{tr['phi_max_deg']:.1f} deg ({'no fall' if tr['phi_max_deg'] < 40 else 'FELL'})")
     dry = s.get("dry_run")
     if dry:
         fig["dry_run"] = dry
         r_apex = s["displacement_m"] / dry["apex_displacement_m"] if dry["apex_displacement_m"] else math.nan
         r_true = tr["displacement_m"] / dry["displacement_m"] if dry["displacement_m"] else math.nan
-        r_speed = s["speed_cm_s"] / dry["speed_cm_s"] if dry["speed_cm_s"] else math.nan
-        fig["live_over_dry"] = {"apex_displacement": r_apex, "true_displacement": r_true, "speed": r_speed}
-        print(f"dry run (same settings): {dry['steps']} steps, true {dry['displacement_m']:.3f} m, A' "
-              f"{dry['apex_displacement_m']:.3f} m, {dry['speed_cm_s']:.2f} cm/s, amplitude "
+        r_speed = tr.get("speed_cm_s", math.nan) / dry["speed_cm_s"] if dry["speed_cm_s"] else math.nan
+        r_host_speed = s["speed_cm_s"] / dry["speed_cm_s"] if dry["speed_cm_s"] else math.nan
+        fig["live_over_dry"] = {"apex_displacement": r_apex, "true_displacement": r_true, "true_speed": r_speed,
+                                "host_speed": r_host_speed}
+        print(f"dry run (same settings): {dry['steps']} steps, true {dry['displacement_m']:.3f} m in "
+              f"{dry['duration_s']:.1f} s ({dry['speed_cm_s']:.2f} cm/s), A' {dry['apex_displacement_m']:.3f} m "
+              f"({dry['apex_speed_cm_s']:.2f} cm/s), amplitude "
               f"{dry['amplitude_deg_mean']:.2f} +- {dry['amplitude_deg_sd']:.2f} deg (true)")
-        print(f"  live / dry: A' {r_apex:.3f}, true displacement {r_true:.3f}, speed {r_speed:.3f}")
+        print(f"  live / dry: true displacement {r_true:.3f}, true speed (emulator's clock) {r_speed:.3f}, speed on the "
+              f"host's clock {r_host_speed:.3f}, A' (the controller's figure) {r_apex:.3f}")
     print(f"events: {et['relocations']} relocations; start - planned zero (ms) {pct(et['start_minus_zero_ms'])}; "
           f"zero predicted ahead by (ms) {pct(et['prediction_lead_ms'])}; planned zero - estimated zero (ms) "
           f"{pct(et['zero_vs_estimated_ms'])}")

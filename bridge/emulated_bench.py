@@ -265,6 +265,27 @@ class EmulatedBench:
         self.scene.close()
 
 
+def truth_walk(truth_csv: str | Path, result, link_timing) -> dict:
+    """What the emulator's world did during a live run (its --truth file): the disk centre's displacement from the
+    release to the last step zero -- the dry run's definition (twin.runs.summary) -- with the controller's host
+    times (`result`: twin.control ControllerResult) mapped onto the emulator's clock through the RTDE packages'
+    timestamps (`link_timing`: bridge.rtde.backend.LinkTiming); the duration and speed on the emulator's clock;
+    the largest |phi| over the file and over the walk. Angles in degrees (figures for a report)."""
+    d = np.genfromtxt(truth_csv, delimiter=",", names=True)
+    out = {"phi_max_deg": float(np.degrees(np.max(np.abs(d["phi"])))), "seconds": float(d["t"][-1] - d["t"][0]),
+           "displacement_m": 0.0, "duration_s": 0.0, "speed_cm_s": 0.0, "phi_max_walk_deg": math.nan}
+    if result.t_release is None or not result.step_zero_times:
+        return out
+    t0, t1 = (float(v) for v in link_timing.to_controller([result.t_release, result.step_zero_times[-1]]))
+    i0, i1 = int(np.argmin(np.abs(d["t"] - t0))), int(np.argmin(np.abs(d["t"] - t1)))
+    disp = float(math.hypot(d["centre_x"][i1] - d["centre_x"][i0], d["centre_y"][i1] - d["centre_y"][i0]))
+    walk = (d["t"] >= t0) & (d["t"] <= t1)
+    out.update(displacement_m=disp, duration_s=t1 - t0, speed_cm_s=100 * disp / (t1 - t0) if t1 > t0 else 0.0,
+               direction=math.atan2(d["centre_y"][i1] - d["centre_y"][i0], d["centre_x"][i1] - d["centre_x"][i0]),
+               phi_max_walk_deg=float(np.degrees(np.max(np.abs(d["phi"][walk])))) if walk.any() else math.nan)
+    return out
+
+
 class EmulatorProcess:
     """`rockwalk emulate-ur --scene ...` as its own process, as an operator starts it in a first terminal (the
     rehearsal's tests and benchmarks/bench_live.py): started with a ready file, its ports and IMU URL read from
@@ -359,4 +380,4 @@ class EmulatorProcess:
         self.close()
 
 
-__all__ = ["EmulatedBench", "EmulatorProcess", "ImuLineWriter"]
+__all__ = ["EmulatedBench", "EmulatorProcess", "ImuLineWriter", "truth_walk"]

@@ -26,7 +26,8 @@ With `dry_run_first` the dry run of the identical settings runs first (bridge.dr
 and its figures are logged beside the live run's: summary.json's "dry_run", and its own folder.
 
 Figures without truth: the live summary's displacement is the apex foot A' (from the arm's hole position, as the
-controller tracks it) from the start to the last step's zero, `displacement_source` says so; amplitudes are the
+controller tracks it) from the first step zero to the last one on the same side of the zigzag (so the zigzag
+does not bias it), `displacement_source` says so, and the speed is over that span; amplitudes are the
 estimator's. The same apex figure is computed for the dry run (`apex_displacement_m`) so the two compare like
 for like.
 """
@@ -50,6 +51,10 @@ from twin.robot.interfaces import RobotError, RobotMode, RuntimeState, SafetyMod
 
 #: the arm counts as at the start pose within this (largest joint difference, rad): nothing to approach
 START_TOLERANCE = 0.01
+#: LiveRunConfig.relaxed_watchdogs (a rehearsal on a loaded machine): s, Hz, s
+RELAXED_HOST_WATCHDOG = 0.5
+RELAXED_RTDE_WATCHDOG_HZ = 2.0
+RELAXED_STALE = 0.4
 
 
 @dataclass(frozen=True)
@@ -68,6 +73,10 @@ class LiveRunConfig:
     imu_check: float = 1.0  # s of IMU samples read before motion (rate, calibration)
     release_timeout: float | None = None  # s waiting for the hand to let go (default the supervisor's 120)
     imu_timeout: float | None = None  # s of IMU silence that stops the arm (default the supervisor's 0.03)
+    #: a rehearsal on a loaded machine only (loopback robots only): the servo program's stale limit 0.5 s and its
+    #: RTDE watchdog 2 Hz, the host watchdog 0.5 s -- instead of 40 ms, 100 ms and 50 ms, which a host descheduled
+    #: for longer trips (the arm stops, correctly). The walk is then about the controller, not the host's timing
+    relaxed_watchdogs: bool = False
     max_time: float | None = None  # s after the start before the walk is stopped (default from the steps)
     dry_run_first: bool = False
     seed: int = 0  # the dry run's simulated IMU
@@ -81,6 +90,9 @@ class LiveRunConfig:
             v = getattr(self, name)
             if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
                 raise ValueError(f"{name} must be > 0, got {v!r}")
+        if self.relaxed_watchdogs and not is_loopback(self.robot):
+            raise LiveRunRefused("--relaxed-watchdogs", f"only for a rehearsal against an emulator on loopback; "
+                                                        f"{self.robot} is not loopback")
         if self.approach_speed > 0.5:
             raise ValueError(f"approach_speed must be at most 0.5 rad/s (a low speed), got {self.approach_speed!r}")
 
@@ -91,6 +103,7 @@ class LiveRunResult:
     controller: Any  # twin.control.controller.ControllerResult
     summary: dict
     checks: dict
+    link_timing: Any = None  # bridge.rtde.backend.LinkTiming of the run (host -> controller time map)
 
 
 class LiveRunRefused(ValueError):
@@ -142,7 +155,9 @@ def safety_config(cfg: LiveRunConfig, ccfg: ControllerConfig) -> SafetyConfig:
     # per-period cap (counted, summary.json robot_link.scaled) instead of aborting the walk. The dry run never
     # misses a period, so it never scales
     return SafetyConfig(floor_z=w.floor_height - w.base_position[2], stop_decel=ccfg.supervisor.stop_decel,
-                        speed_fraction=frac, tcp_speed_max=tcp, jump_policy="scale")
+                        speed_fraction=frac, tcp_speed_max=tcp, jump_policy="scale",
+                        watchdog_timeout=RELAXED_HOST_WATCHDOG if cfg.relaxed_watchdogs else
+                        SafetyConfig().watchdog_timeout)
 
 
 def start_pose(ccfg: ControllerConfig, start_xy, q_ref) -> np.ndarray:
@@ -266,14 +281,18 @@ def premotion_checks(robot, imu, ccfg: ControllerConfig, cfg: LiveRunConfig, mou
 
 
 # ---- the run ------------------------------------------------------------------------------------------------
-def apex_displacement(events: list[dict], result) -> tuple[float, float]:
-    """(displacement of A' from the start to the last step's zero, its direction), from the controller's apex
-    (the "start" event and result.apex_waypoints); (0, nan) without steps."""
-    start = next((e for e in events if e.get("event") == "start"), None)
-    if start is None or not result.apex_waypoints:
-        return 0.0, math.nan
-    d = np.asarray(result.apex_waypoints[-1][:2]) - np.asarray(start["apex"][:2])
-    return float(np.hypot(*d)), math.atan2(d[1], d[0])
+def apex_displacement(events: list[dict], result) -> tuple[float, float, float]:
+    """The walk of the apex foot A' as the controller tracks it (the arm's hole), free of the zigzag: from the apex
+    held at the first step zero to the one held at the last step zero on the same side (waypoints 0 and j, j the
+    largest even index: consecutive step zeros alternate sides). Returns (displacement, its direction, the time
+    between those two zeros); (0, nan, 0) with fewer than three steps. `events` is unused (kept for callers)."""
+    wp, tz = result.apex_waypoints, result.step_zero_times
+    n = min(len(wp), len(tz))
+    if n < 3:
+        return 0.0, math.nan, 0.0
+    j = (n - 1) - ((n - 1) % 2)
+    d = np.asarray(wp[j][:2]) - np.asarray(wp[0][:2])
+    return float(np.hypot(*d)), math.atan2(d[1], d[0]), float(tz[j] - tz[0])
 
 
 class _ProgressLog:
@@ -299,9 +318,18 @@ def connect(cfg: LiveRunConfig, ccfg: ControllerConfig, safety: SafetyConfig):
     from bridge.serial_imu import SerialImu
 
     gait = ccfg.gait
+    script_config = None
+    if cfg.relaxed_watchdogs:
+        from bridge.rtde import script as rs
+
+        def script_config(period):  # RtdeRobot knows the period once connected
+            return rs.ServoScriptConfig.for_period(period, watchdog_hz=RELAXED_RTDE_WATCHDOG_HZ,
+                                                   stale_limit=int(RELAXED_STALE / period),
+                                                   stop_decel=float(safety.stop_decel))
+
     robot = RtdeRobot(cfg.robot, armed=cfg.armed, safety=safety, rtde_port=cfg.rtde_port, script_port=cfg.script_port,
                       timeout=cfg.rtde_timeout, lookahead_time=gait.lookahead_time, gain=gait.servo_gain,
-                      hold_grace=cfg.hold_grace)
+                      hold_grace=cfg.hold_grace, script_config=script_config)
     try:
         imu = SerialImu(cfg.imu)
     except BaseException:
@@ -393,7 +421,8 @@ def run_live(cfg: LiveRunConfig, out: str | Path, *, report: Callable[[str], Non
                        "start_xy": list(start_xy), "mount": cfg.mount, "gait": dataclasses.asdict(gait),
                        "workcell": dataclasses.asdict(ccfg.workcell), "safety": dataclasses.asdict(safety),
                        "supervisor": dataclasses.asdict(ccfg.supervisor), "dry_run_first": cfg.dry_run_first,
-                       "seed": cfg.seed, "hold_grace_s": cfg.hold_grace}
+                       "seed": cfg.seed, "hold_grace_s": cfg.hold_grace,
+                       "imu_timeout_s": ccfg.supervisor.imu_timeout, "relaxed_watchdogs": cfg.relaxed_watchdogs}
         writer = RunWriter(out, config_dict)
         writer.event("checks", robot.clock.now(), **checks)
         bar = None
@@ -465,7 +494,8 @@ def run_live(cfg: LiveRunConfig, out: str | Path, *, report: Callable[[str], Non
             plot_run(out, predicted=prediction)
         except Exception as exc:  # a plot must not hide the run's outcome
             report(f"warning: plots failed: {type(exc).__name__}: {exc}")
-    return LiveRunResult(out=out, controller=ctl.result if ctl is not None else None, summary=summary, checks=checks)
+    return LiveRunResult(out=out, controller=ctl.result if ctl is not None else None, summary=summary, checks=checks,
+                         link_timing=robot.timing)
 
 
 def recovery_advice(message: str) -> str:
@@ -492,16 +522,17 @@ def _live_figures(path: Path, result, gait: GaitConfig, start_xy) -> dict:
     from twin.runs.folder import RunFolder
 
     run = RunFolder(path)
-    d, direction = apex_displacement(run.events, result)
-    duration = (result.step_zero_times[-1] - result.t_release) if (result.step_zero_times and
-                                                                   result.t_release is not None) else 0.0
+    d, direction, dt = apex_displacement(run.events, result)
     want = gait.heading if gait.goal is None else math.atan2(gait.goal[1] - start_xy[1], gait.goal[0] - start_xy[0])
     amps = np.degrees(np.array(result.amplitudes))
     late = amps[3:] if len(amps) > 3 else amps
-    return {"truth": False, "displacement_m": d, "apex_displacement_m": d,
-            "displacement_source": "apex foot A' (the arm's hole, as the controller tracks it), start to the last "
-                                   "step's zero",
-            "duration_s": duration, "speed_cm_s": 100 * d / duration if duration > 0 else 0.0,
+    duration = (result.step_zero_times[-1] - result.t_release) if (result.step_zero_times and
+                                                                   result.t_release is not None) else 0.0
+    return {"truth": False, "displacement_m": d, "apex_displacement_m": d, "duration_s": duration,
+            "displacement_source": "apex foot A' (the arm's hole, as the controller tracks it) from the first step "
+                                   "zero to the last one on the same side (the zigzag's turning points), over "
+                                   "`apex_span_s`",
+            "apex_span_s": dt, "speed_cm_s": 100 * d / dt if dt > 0 else 0.0,
             "heading_error_deg": (math.degrees((direction - want + math.pi) % (2 * math.pi) - math.pi)
                                   if math.isfinite(direction) else math.nan),
             "amplitude_deg_mean": float(np.mean(late)) if len(late) else math.nan,
@@ -515,11 +546,12 @@ def _dry_figures(dry) -> dict:
 
     s = dry.summary
     run = RunFolder(dry.out)
-    d, _ = apex_displacement(run.events, dry.controller)
+    d, _, dt = apex_displacement(run.events, dry.controller)
     keys = ("displacement_m", "duration_s", "speed_cm_s", "steps", "fell", "stopped_because", "amplitude_deg_mean",
             "amplitude_deg_sd", "est_amplitude_deg_mean", "predicted_displacement_m")
     out = {k: s.get(k) for k in keys}
     out["apex_displacement_m"] = d
+    out["apex_speed_cm_s"] = 100 * d / dt if dt > 0 else 0.0
     out["folder"] = str(dry.out)
     return out
 

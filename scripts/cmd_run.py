@@ -53,6 +53,9 @@ def add_arguments(p) -> None:
                    help="IMU silence that stops the arm, s (default 0.03: three of the BNO055's samples; the arm is "
                         "at rest about 45 ms later). A rehearsal on a loaded machine may need 0.06: the emulator's "
                         "IMU stream then arrives in bursts")
+    p.add_argument("--relaxed-watchdogs", action="store_true",
+                   help="a rehearsal on a loaded machine only (a loopback robot): the servo program's stale limit "
+                        "0.4 s and RTDE watchdog 0.5 s, the host watchdog 0.5 s, instead of 40 / 100 / 50 ms")
     p.add_argument("--max-time", type=v.number(1.0, 36000.0, unit="s"), default=None,
                    help="stop the walk after this long, s (default: from the steps)")
     p.add_argument("--out", default=None, metavar="RUN_DIR", help="run folder (default runs/live-<time>)")
@@ -98,11 +101,14 @@ def run(args) -> int:
     out = Path(args.out) if args.out else Path("runs") / time.strftime("live-%Y%m%d-%H%M%S")
     if args.out is None:
         out.parent.mkdir(exist_ok=True)
-    cfg = LiveRunConfig(gait=gait, robot=args.robot, imu=args.imu, armed=args.arm, mount=args.mount, workcell=workcell,
-                        start_xy=tuple(args.start_xy) if args.start_xy else None, speed_fraction=args.speed_fraction,
-                        tcp_speed_max=args.tcp_speed_max, release_timeout=args.release_timeout,
-                        imu_timeout=args.imu_timeout,
-                        max_time=args.max_time, dry_run_first=args.dry_run_first, seed=args.seed)
+    try:
+        cfg = LiveRunConfig(gait=gait, robot=args.robot, imu=args.imu, armed=args.arm, mount=args.mount, workcell=workcell,
+                            start_xy=tuple(args.start_xy) if args.start_xy else None, speed_fraction=args.speed_fraction,
+                            tcp_speed_max=args.tcp_speed_max, release_timeout=args.release_timeout,
+                            imu_timeout=args.imu_timeout, relaxed_watchdogs=args.relaxed_watchdogs,
+                            max_time=args.max_time, dry_run_first=args.dry_run_first, seed=args.seed)
+    except LiveRunRefused as exc:
+        raise UsageError(exc.flag, str(exc).split(": ", 1)[-1]) from None
     report = (lambda line: print(line, file=sys.stderr, flush=True)) if args.json else \
         (lambda line: print(line, flush=True))
     try:
@@ -124,8 +130,9 @@ def run(args) -> int:
     print(f"run folder: {res.out}")
     print(f"  {s['steps']} steps, stopped because: {s['stopped_because']}" + (f" ({s['message']})" if s.get("fault")
                                                                               else ""))
-    print(f"  walked {s['displacement_m']:.3f} m (A', the controller's apex) in {s['duration_s']:.1f} s: "
-          f"{s['speed_cm_s']:.2f} cm/s (heading error {s.get('heading_error_deg', float('nan')):+.1f} deg)")
+    print(f"  walked {s['displacement_m']:.3f} m (A' as the controller tracks it, zigzag-free) in "
+          f"{s.get('apex_span_s', 0.0):.1f} s: {s['speed_cm_s']:.2f} cm/s (heading error "
+          f"{s.get('heading_error_deg', float('nan')):+.1f} deg)")
     print(f"  amplitude {s['amplitude_deg_mean']:.2f} +- {s['amplitude_deg_sd']:.2f} deg (estimated, after step 3); "
           f"commanded {math.degrees(gait.rock):.1f} deg")
     pred = s.get("predicted_displacement_m")

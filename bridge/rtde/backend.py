@@ -94,11 +94,12 @@ def period_for_version(version: Sequence[int] | None) -> float:
 
 
 class LinkTiming:
-    """The servo stream's timing, host side (time.monotonic), one entry per data package while servoing:
+    """The servo stream's timing, host side (time.monotonic), while servoing:
 
-    arrival   the package's arrival interval (the loop's period as the host sees it)
-    timestamp the controller's own timestamp interval (its period, as it published it)
-    response  from the package's arrival (sync() returned) to the servo_j answering it being sent
+    t_host / stamp  each package's arrival time and the controller's own timestamp in it (the controller's clock:
+              an emulator's simulated time), which maps host times onto the controller's (`to_controller`)
+    arrival   the packages' arrival intervals (the loop's period as the host sees it)
+    response  from a package's arrival (sync() returned) to the servo_j answering it being sent
     late      the package of period n+1 carries in LAST_COUNTER the counter the program read in period n+1: the
               command answering package n if it came in time, else an older one (that command missed its
               period: the program re-used the previous target). `late` counts such packages; `late_run` is the
@@ -106,21 +107,20 @@ class LinkTiming:
     """
 
     def __init__(self):
-        self.arrival: list[float] = []
-        self.timestamp: list[float] = []
+        self.t_host: list[float] = []
+        self.stamp: list[float] = []
         self.response: list[float] = []
         self.late = 0
         self.on_time = 0
         self.late_run = 0
         self._run = 0
         self._t_pkg: float | None = None
-        self._ts: float | None = None
         self._answer: int | None = None  # the counter of the command answering the previous package
 
     def on_package(self, t: float, timestamp: float, last_counter: int, servoing: bool) -> None:
-        if servoing and self._t_pkg is not None:
-            self.arrival.append(t - self._t_pkg)
-            self.timestamp.append(timestamp - self._ts)
+        if servoing:
+            self.t_host.append(t)
+            self.stamp.append(timestamp)
             if self._answer is not None:
                 if last_counter < self._answer:
                     self.late += 1
@@ -129,7 +129,7 @@ class LinkTiming:
                 else:
                     self.on_time += 1
                     self._run = 0
-        self._t_pkg, self._ts = t, timestamp
+        self._t_pkg = t
         self._answer = None
 
     def on_servo(self, t: float, counter: int) -> None:
@@ -137,13 +137,31 @@ class LinkTiming:
             self.response.append(t - self._t_pkg)
         self._answer = counter
 
-    def figures(self) -> dict:
-        """p50 / p99 / max of each interval, ms; the late commands' count and fraction."""
+    def to_controller(self, t_host):
+        """Host time(s) -> the controller's timestamp: interpolated between the packages', beyond them advancing
+        as the host's clock (nan before any package)."""
         import numpy as np
 
-        out: dict = {"packages": len(self.arrival)}
-        for name in ("arrival", "timestamp", "response"):
-            a = np.asarray(getattr(self, name), dtype=float) * 1e3
+        t = np.asarray(t_host, dtype=float)
+        if len(self.t_host) < 2:
+            return np.full(np.shape(t), np.nan)
+        th, st = np.asarray(self.t_host), np.asarray(self.stamp)
+        out = np.interp(t, th, st)
+        out = np.where(t > th[-1], st[-1] + (t - th[-1]), out)
+        return np.where(t < th[0], st[0] - (th[0] - t), out)
+
+    def figures(self) -> dict:
+        """p50 / p99 / max of the arrival interval, the controller's timestamp interval and the response, ms (the
+        intervals of consecutive servoing packages only); the late commands' count and fraction."""
+        import numpy as np
+
+        th, st = np.asarray(self.t_host), np.asarray(self.stamp)
+        dst = np.diff(st)
+        keep = dst < 0.5  # not across a pause in servoing (a move_j between two servo streams)
+        series = {"arrival": np.diff(th)[keep], "timestamp": dst[keep], "response": np.asarray(self.response)}
+        out: dict = {"packages": len(self.t_host)}
+        for name, a in series.items():
+            a = np.asarray(a, dtype=float) * 1e3
             out[f"{name}_ms"] = ({"p50": float(np.percentile(a, 50)), "p99": float(np.percentile(a, 99)),
                                   "max": float(a.max())} if a.size else None)
         n = self.late + self.on_time
@@ -168,7 +186,7 @@ class RtdeRobot(StreamingRobot):
         stall_timeout: float | None = None,
         keepalive: bool = True,
         upload: bool = True,
-        script_config: rs.ServoScriptConfig | None = None,
+        script_config=None,  # rs.ServoScriptConfig, or a function of the period returning one
         lookahead_time: float = 0.1,
         gain: float = 300.0,
         kinematics=None,
@@ -216,6 +234,8 @@ class RtdeRobot(StreamingRobot):
             self.period = float(period or period_for_version(self.client.controller_version))
             self._setup_filter(safety)
             # the program's stopj decelerates as the safety config's stop() does (PyBulletRobot's ramp)
+            if callable(script_config):  # a factory of the controller's period (known once connected)
+                script_config = script_config(self.period)
             self.script_config = script_config or rs.ServoScriptConfig.for_period(
                 self.period, stop_decel=float(self.filter.config.stop_decel))
             self.out_recipe = self.client.send_output_setup(list(OUTPUT_FIELDS), frequency=1.0 / self.period)

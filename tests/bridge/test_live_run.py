@@ -4,7 +4,7 @@ bridge.live_run.run_live / `rockwalk run` as the client, over real sockets, in r
 and the safety paths: a dropped RTDE link, the IMU link lost, a protective stop, Ctrl-C; refusals before any
 motion (no arming flag for a non-loopback robot, a robot that refuses, an IMU URL that does not open).
 
-Lean: 125 Hz (a CB3 controller), 3 steps. The walk itself (within 10 % of the dry run over 20 steps, 125 and 500
+Lean: 125 Hz (a CB3 controller), 4 steps. The walk itself (within 10 % of the dry run over 20 steps, 125 and 500
 Hz, loop timing) is measured by benchmarks/bench_live.py, not here."""
 from __future__ import annotations
 
@@ -20,7 +20,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from bridge.emulated_bench import EmulatorProcess
+from bridge.emulated_bench import EmulatorProcess, truth_walk
 from bridge.live_run import LiveRunConfig, LiveRunRefused, run_live
 from rtde_fixtures import loopback_host
 from scripts import rockwalk
@@ -29,16 +29,24 @@ from twin.robot.interfaces import ImuError
 from twin.runs.folder import RunFolder
 
 REPO = Path(__file__).resolve().parents[2]
-STEPS = 3
+STEPS = 4  # even: the release and the last step zero are turning points on the same side (no zigzag)
 CB3 = ("--controller-version", "3.15")  # 125 Hz
-# the IMU silence limit of the walks below that are not about the IMU: a shared, loaded test machine delivers the
-# emulator's 100 Hz stream in bursts; the IMU-loss test keeps the real bench's 0.03 s
+# A shared, loaded 2-core test machine (load averages of 10+ seen) deschedules the client and the emulator for
+# tens of ms: the servo program's stale fault (40 ms) and the host watchdog (50 ms) then stop the arm -- correctly,
+# and tested in tests/bridge/rtde/ --, and the emulator's 100 Hz IMU stream arrives in bursts. The walks below are
+# about the live path and its faults, so they run with LiveRunConfig.relaxed_watchdogs (recorded in config.toml)
+# and an IMU silence limit of 0.15 s, except the IMU-loss test, which keeps the real bench's 0.03 s.
 RELAXED_IMU = 0.15
 RUN_FILES = ("config.toml", "signals.csv", "events.jsonl", "summary.json")
 
 
 def _gait(steps: int = STEPS):
     return load_gait("default").with_(steps=steps)
+
+
+def _cfg(emu, steps: int = STEPS, imu_timeout: float | None = RELAXED_IMU) -> LiveRunConfig:
+    return LiveRunConfig(gait=_gait(steps), robot=emu.host, imu=emu.imu_url, imu_timeout=imu_timeout,
+                         relaxed_watchdogs=True)
 
 
 def _emulator(tmp_path, *flags, steps: int = STEPS, truth: bool = False) -> EmulatorProcess:
@@ -88,12 +96,11 @@ def _fault(run: RunFolder) -> dict:
 
 # ---- the walk ------------------------------------------------------------------------------------------------
 def test_short_emulated_live_run_walks_and_writes_the_run_folder(tmp_path):
-    """3 steps, hand start, 125 Hz over TCP: the controller walks the emulator's object forward and the run folder
+    """4 steps, hand start, 125 Hz over TCP: the controller walks the emulator's object forward and the run folder
     is the dry run's; the emulator's own world (its truth file) shows the object walked and did not fall."""
     out = tmp_path / "run"
     with _emulator(tmp_path, truth=True) as emu:
-        res = run_live(LiveRunConfig(gait=_gait(), robot=emu.host, imu=emu.imu_url, imu_timeout=RELAXED_IMU), out,
-                       report=lambda line: None, confirm=None, plots=False)
+        res = run_live(_cfg(emu), out, report=lambda line: None, confirm=None, plots=False)
     s = res.summary
     assert s["stopped_because"] == "steps", s.get("message")
     assert s["steps"] == STEPS
@@ -105,14 +112,29 @@ def test_short_emulated_live_run_walks_and_writes_the_run_folder(tmp_path):
     assert len(run.events_of("relocation")) == STEPS - 1  # the last step ends the walk (as in the dry run)
     assert res.checks["controller_version"].startswith("3.15") and res.checks["rate_hz"] == 125.0
     assert 90.0 <= res.checks["imu"]["rate_hz"] <= 110.0
-    truth = np.genfromtxt(tmp_path / "truth.csv", delimiter=",", names=True)
-    moved = math.hypot(truth["apex_x"][-1] - truth["apex_x"][0], truth["apex_y"][-1] - truth["apex_y"][0])
-    # walked forward (the predicted walk is ~25 mm a step), along +x (heading 0), and never near a fall
-    assert moved > 0.5 * s["predicted_displacement_m"], (moved, s["predicted_displacement_m"])
-    assert truth["apex_x"][-1] - truth["apex_x"][0] > 0.0
-    assert np.max(np.abs(truth["phi"])) < math.radians(30.0)
-    # the controller's own figure of the walk (the arm's hole) agrees with the world's to a few mm a step
-    assert abs(s["displacement_m"] - moved) < 0.01 * STEPS, (s["displacement_m"], moved)
+    # the emulator's world: the disk centre walked forward (release to the last step zero, the dry run's
+    # definition), at least a quarter of what the 3D model predicts for these 4 steps (0.127 m; the dry run: 0.105
+    # m) and not much more, forward (+x, heading 0), never near a fall. How close the walk comes to the dry run's
+    # on a loaded machine is measured over 20 steps by benchmarks/bench_live.py, not asserted here: 4 steps from
+    # a hand start vary with the host's scheduling (a relocation started late is a shorter step)
+    truth = truth_walk(tmp_path / "truth.csv", res.controller, res.link_timing)
+    pred = s["predicted_displacement_m"]
+    assert 0.25 * pred < truth["displacement_m"] < 1.2 * pred, (truth["displacement_m"], pred)
+    assert math.cos(truth["direction"]) > 0.0  # forward (+x); over 4 steps from a hand start the dry run's own
+    # direction is -57 deg off the heading (the first steps' transient), so no tighter bound here
+    assert truth["phi_max_walk_deg"] < 30.0
+    # the controller's own figure (A' from the arm's hole, zigzag-free: the apex held at step zeros 1 and 3) is the
+    # world's apex foot at those zeros within the cage's play: the ring holds the rod anywhere within its
+    # clearance (25.5 mm in the twin) and the controller places the apex in it from the statics
+    r = res.controller
+    d = np.genfromtxt(tmp_path / "truth.csv", delimiter=",", names=True)
+    ta, tb = res.link_timing.to_controller([r.step_zero_times[0], r.step_zero_times[2]])
+    ia, ib = int(np.argmin(np.abs(d["t"] - ta))), int(np.argmin(np.abs(d["t"] - tb)))
+    true_step = np.array([d["apex_x"][ib] - d["apex_x"][ia], d["apex_y"][ib] - d["apex_y"][ia]])
+    ctl_step = np.subtract(r.apex_waypoints[2][:2], r.apex_waypoints[0][:2])
+    assert s["displacement_m"] == pytest.approx(float(np.hypot(*ctl_step)))
+    clearance = run.config["workcell"]["cage_clearance"]
+    assert np.linalg.norm(ctl_step - true_step) < clearance, (ctl_step, true_step, clearance)
     timing = s["robot_link"]["timing"]
     assert timing["packages"] > 100 and timing["arrival_ms"]["p50"] == pytest.approx(8.0, abs=1.0)
 
@@ -123,6 +145,9 @@ def test_non_loopback_robot_without_arm_is_refused_before_connecting(capsys):
     err = capsys.readouterr().err.strip().splitlines()
     assert rc == 2 and len(err) == 1
     assert "--arm" in err[0] and "192.0.2.10" in err[0] and "Traceback" not in err[0]
+    rc = rockwalk.main(["run", "--robot", "192.0.2.10", "--arm", "--relaxed-watchdogs", "--imu", "socket://127.0.0.1:9"])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert rc == 2 and len(err) == 1 and "--relaxed-watchdogs" in err[0] and "loopback" in err[0]
 
 
 def test_robot_that_refuses_the_connection_is_one_line(capsys):
@@ -159,8 +184,7 @@ def test_emulator_killed_mid_gait_stops_the_run_with_its_folder_complete(tmp_pat
             killed["t"] = time.monotonic()
 
         watcher = _when_event(out, "relocation", kill)
-        res = run_live(LiveRunConfig(gait=_gait(20), robot=emu.host, imu=emu.imu_url, imu_timeout=RELAXED_IMU),
-                       out, report=lambda line: None, plots=False)
+        res = run_live(_cfg(emu, 20), out, report=lambda line: None, plots=False)
         watcher.join(15)
     assert "t" in killed, res.summary.get("message")
     s = res.summary
@@ -186,8 +210,7 @@ def test_imu_link_lost_stops_the_arm_within_100_ms(tmp_path):
             sent["reply"] = emu.dashboard("emulator imu stop")
 
         watcher = _when_event(out, "relocation", imu_stop)
-        res = run_live(LiveRunConfig(gait=_gait(20), robot=emu.host, imu=emu.imu_url), out,
-                       report=lambda line: None, plots=False)
+        res = run_live(_cfg(emu, 20, imu_timeout=None), out, report=lambda line: None, plots=False)
         watcher.join(15)
     s = res.summary
     assert sent.get("reply") == "emulator: IMU stream off", s.get("message")
@@ -209,8 +232,7 @@ def test_protective_stop_mid_gait_is_a_clean_abort_with_recovery_advice(tmp_path
     out = tmp_path / "run"
     with _emulator(tmp_path, steps=20) as emu:
         _when_event(out, "relocation", lambda: emu.dashboard("emulator protective stop"))
-        res = run_live(LiveRunConfig(gait=_gait(20), robot=emu.host, imu=emu.imu_url, imu_timeout=RELAXED_IMU),
-                       out, report=lambda line: None, plots=False)
+        res = run_live(_cfg(emu, 20), out, report=lambda line: None, plots=False)
     s = res.summary
     assert s["stopped_because"] == "robot_error" and "protective" in s["message"].lower(), s.get("message")
     assert "unlock protective stop" in s["recover"]
@@ -223,7 +245,7 @@ def test_sigint_stops_the_arm_and_keeps_the_run_folder(tmp_path):
     out = tmp_path / "run"
     with _emulator(tmp_path, steps=20) as emu:
         cmd = [sys.executable, "-m", "scripts.rockwalk", "run", "--robot", emu.host, "--imu", emu.imu_url,
-               "--steps", "20", "--imu-timeout", str(RELAXED_IMU), "--out", str(out), "--quiet", "--no-plots"]
+               "--steps", "20", "--imu-timeout", str(RELAXED_IMU), "--relaxed-watchdogs", "--out", str(out), "--quiet", "--no-plots"]
         proc = subprocess.Popen(cmd, cwd=str(REPO), env=dict(os.environ, PYTHONPATH=str(REPO)),
                                 stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
         _when_event(out, "relocation", lambda: proc.send_signal(signal.SIGINT), timeout=90)
