@@ -68,27 +68,23 @@ def pct(a, scale=1.0) -> str:
     return f"p50 {np.percentile(a, 50):.2f}, p99 {np.percentile(a, 99):.2f}, max {a.max():.2f}"
 
 
-def event_timing(run: RunFolder) -> dict:
+def event_timing(run: RunFolder, truth_csv: Path, link_timing) -> dict:
+    """Per relocation: its start against the zero it was planned for, how early that zero was predicted, and the
+    planned zero against the true one -- the dry run's definition (twin.runs.summary.free_swing_timing: the
+    vertex of a parabola through the true phi over the 0.2 s before the forecast), on the emulator's truth, the
+    host times mapped onto the emulator's clock through the RTDE timestamps."""
+    from twin.runs.summary import free_swing_timing
+
     ev = run.events
-    sig = run.signals
-    t = np.asarray(sig["t"], dtype=float)
-    phid = np.asarray(sig["est_phi_dot"], dtype=float)
-    ok = np.isfinite(phid)
-    t, phid = t[ok], phid[ok]
-    crossings = t[1:][np.sign(phid[1:]) != np.sign(phid[:-1])]
+    d = np.genfromtxt(truth_csv, delimiter=",", names=True)
     zeros = {round(e["t_zero"], 6): e for e in ev if e.get("event") == "zero_velocity"}
-    start_lag, lead, est_err = [], [], []
-    for e in ev:
-        if e.get("event") != "relocation":
-            continue
-        start_lag.append(e["t_start"] - e["t_zero"])
-        z = zeros.get(round(e["t_zero"], 6))
-        if z is not None:
-            lead.append(e["t_zero"] - z["t"])
-        if crossings.size:
-            est_err.append(e["t_zero"] - crossings[np.argmin(np.abs(crossings - e["t_zero"]))])
-    return {"relocations": len(start_lag), "start_minus_zero_ms": np.array(start_lag) * 1e3,
-            "prediction_lead_ms": np.array(lead) * 1e3, "zero_vs_estimated_ms": np.array(est_err) * 1e3}
+    rel = [e for e in ev if e.get("event") == "relocation"]
+    start_lag = [e["t_start"] - e["t_zero"] for e in rel]
+    lead = [e["t_zero"] - zeros[round(e["t_zero"], 6)]["t"] for e in rel if round(e["t_zero"], 6) in zeros]
+    tz = link_timing.to_controller([e["t_zero"] for e in rel])
+    err = free_swing_timing(d["t"], d["phi"], list(tz))
+    return {"relocations": len(rel), "start_minus_zero_ms": np.array(start_lag) * 1e3,
+            "prediction_lead_ms": np.array(lead) * 1e3, "zero_minus_true_ms": err[np.isfinite(err)] * 1e3}
 
 
 def main(argv=None) -> int:
@@ -100,6 +96,8 @@ def main(argv=None) -> int:
     ap.add_argument("--busy", type=int, default=0, help="spinning processes during the run")
     ap.add_argument("--imu-timeout", type=float, default=None, help="s (default the supervisor's 0.03)")
     ap.add_argument("--dry-run-first", action="store_true")
+    ap.add_argument("--relaxed-watchdogs", action="store_true",
+                    help="bridge.live_run.LiveRunConfig.relaxed_watchdogs (a loaded machine)")
     ap.add_argument("--out", default=None, help="run folder (default: a temporary one, removed)")
     ap.add_argument("--json", default=None, metavar="FILE", help="also write the figures as JSON")
     a = ap.parse_args(argv)
@@ -112,7 +110,8 @@ def main(argv=None) -> int:
     imu_flags = ["--imu-pty"] if a.pty else ["--imu-tcp", "0"]
     print(f"emulated live run: {a.gait} gait, {a.steps} steps, {a.rate} Hz (controller {version}), IMU over "
           f"{'a pty' if a.pty else 'TCP'}, {host}; {os.cpu_count()} cores, load average {os.getloadavg()[0]:.2f}"
-          f", {a.busy} busy processes", flush=True)
+          f", {a.busy} busy processes; IMU silence limit {a.imu_timeout or 0.03:g} s, "
+          f"{'relaxed' if a.relaxed_watchdogs else 'the real'} watchdogs", flush=True)
     busy = [subprocess.Popen([sys.executable, "-c", "while True: pass"]) for _ in range(a.busy)]
     emu = None
     try:
@@ -120,7 +119,7 @@ def main(argv=None) -> int:
                               "--steps", str(a.steps), "--truth", str(truth), workdir=work)
         gait = load_gait(a.gait).with_(steps=a.steps)
         cfg = LiveRunConfig(gait=gait, robot=host, imu=emu.imu_url, imu_timeout=a.imu_timeout,
-                            dry_run_first=a.dry_run_first)
+                            dry_run_first=a.dry_run_first, relaxed_watchdogs=a.relaxed_watchdogs)
         t0 = time.monotonic()
         res = run_live(cfg, out, report=lambda line: print("  | " + line, flush=True), confirm=lambda q: True,
                        plots=False)
@@ -134,17 +133,23 @@ def main(argv=None) -> int:
     load = os.getloadavg()[0]
     s = res.summary
     run = RunFolder(out)
+    if "t" not in run.signals or res.controller is None:
+        print(f"walk: none: stopped because {s.get('stopped_because')} ({s.get('message')})")
+        tmp.cleanup()
+        return 1
     tr = truth_walk(truth, res.controller, res.link_timing)
-    et = event_timing(run)
+    et = event_timing(run, truth, res.link_timing)
     sig = run.signals
     ts = np.asarray(sig["t"], dtype=float)
     cost = np.asarray(res.controller.cost_per_period_s)
     lt = s["robot_link"]["timing"]
+    th, st = np.asarray(res.link_timing.t_host), np.asarray(res.link_timing.stamp)
+    clock_ratio = float((st[-1] - st[0]) / (th[-1] - th[0])) if len(th) > 1 else math.nan
     fig = {"rate_hz": a.rate, "steps": s["steps"], "stopped_because": s["stopped_because"],
            "apex_displacement_m": s["displacement_m"], "duration_s": s["duration_s"], "speed_cm_s": s["speed_cm_s"],
            "amplitude_deg_mean": s["amplitude_deg_mean"], "amplitude_deg_sd": s["amplitude_deg_sd"],
            "commanded_deg": math.degrees(gait.rock), "truth": tr, "wall_s": wall, "load_after": load,
-           "imu_link": s["imu_link"], "robot_link": s["robot_link"],
+           "imu_link": s["imu_link"], "robot_link": s["robot_link"], "emulator_clock_ratio": clock_ratio,
            "loop_interval_ms": {"p50": float(np.percentile(np.diff(ts) * 1e3, 50)),
                                 "p99": float(np.percentile(np.diff(ts) * 1e3, 99)),
                                 "max": float(np.max(np.diff(ts) * 1e3))},
@@ -164,18 +169,19 @@ def main(argv=None) -> int:
         r_apex = s["displacement_m"] / dry["apex_displacement_m"] if dry["apex_displacement_m"] else math.nan
         r_true = tr["displacement_m"] / dry["displacement_m"] if dry["displacement_m"] else math.nan
         r_speed = tr.get("speed_cm_s", math.nan) / dry["speed_cm_s"] if dry["speed_cm_s"] else math.nan
-        r_host_speed = s["speed_cm_s"] / dry["speed_cm_s"] if dry["speed_cm_s"] else math.nan
+        r_host_speed = s["speed_cm_s"] / dry["apex_speed_cm_s"] if dry.get("apex_speed_cm_s") else math.nan
         fig["live_over_dry"] = {"apex_displacement": r_apex, "true_displacement": r_true, "true_speed": r_speed,
                                 "host_speed": r_host_speed}
         print(f"dry run (same settings): {dry['steps']} steps, true {dry['displacement_m']:.3f} m in "
               f"{dry['duration_s']:.1f} s ({dry['speed_cm_s']:.2f} cm/s), A' {dry['apex_displacement_m']:.3f} m "
               f"({dry['apex_speed_cm_s']:.2f} cm/s), amplitude "
               f"{dry['amplitude_deg_mean']:.2f} +- {dry['amplitude_deg_sd']:.2f} deg (true)")
-        print(f"  live / dry: true displacement {r_true:.3f}, true speed (emulator's clock) {r_speed:.3f}, speed on the "
-              f"host's clock {r_host_speed:.3f}, A' (the controller's figure) {r_apex:.3f}")
+        print(f"  live / dry: true displacement {r_true:.3f}, true speed (emulator's clock) {r_speed:.3f}; the controller's "
+              f"A' figure {r_apex:.3f}, its speed (host's clock) {r_host_speed:.3f}")
     print(f"events: {et['relocations']} relocations; start - planned zero (ms) {pct(et['start_minus_zero_ms'])}; "
-          f"zero predicted ahead by (ms) {pct(et['prediction_lead_ms'])}; planned zero - estimated zero (ms) "
-          f"{pct(et['zero_vs_estimated_ms'])}")
+          f"zero predicted ahead by (ms) {pct(et['prediction_lead_ms'])}; planned zero - true zero (ms) mean "
+          f"{np.mean(et['zero_minus_true_ms']):.1f}, sd {np.std(et['zero_minus_true_ms']):.1f}, "
+          f"{pct(np.abs(et['zero_minus_true_ms']))} (abs)")
     fig["events"] = {k: (v.tolist() if isinstance(v, np.ndarray) else v) for k, v in et.items()}
     print(f"loop: period seen by the host (ms) {pct(np.diff(ts), 1e3)}; compute per period (ms) {pct(cost, 1e3)}")
     print(f"  servo stream: {lt['packages']} packages; arrival interval (ms) p50 {lt['arrival_ms']['p50']:.2f}, "
@@ -183,6 +189,8 @@ def main(argv=None) -> int:
           f"{lt['response_ms']['p50']:.2f}, p99 {lt['response_ms']['p99']:.2f}, max {lt['response_ms']['max']:.2f}; "
           f"commands that missed their period: {lt['late']} ({100 * (lt['late_fraction'] or 0):.2f} %), at most "
           f"{lt['late_run']} in a row; safety filter scaled {s['robot_link']['scaled']}")
+    print(f"  the emulator's clock ran at {clock_ratio:.3f} of the host's while servoing (1: real time; below: it "
+          f"fell behind and restarted its clock, a loaded machine)")
     il = s["imu_link"]
     print(f"  IMU: {il['samples']} samples, {il['bad']} bad, {il['dropped']} dropped; wall {wall:.1f} s, load "
           f"average after {load:.2f}")

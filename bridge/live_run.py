@@ -372,6 +372,24 @@ def run_live(cfg: LiveRunConfig, out: str | Path, *, report: Callable[[str], Non
         from twin.model.prediction import predict
 
         prediction = predict(gait, preset=ccfg.preset, damping=ccfg.damping, start_xy=start_xy)
+    dry = None
+    if cfg.dry_run_first:  # before the robot's connection: the dry run would starve its keepalive (the program's
+        # RTDE watchdog ends the program after 100 ms without a package); the rate is read from the controller
+        from bridge.rtde.backend import period_for_version
+        from bridge.rtde.client import RtdeClient
+
+        probe = RtdeClient(cfg.robot, port=cfg.rtde_port, timeout=cfg.rtde_timeout)
+        try:
+            rate = int(round(1.0 / period_for_version(probe.controller_version)))
+        finally:
+            probe.close()
+        report(f"dry run of the identical settings first (bridge.dry_run, {rate} Hz) ...")
+        out.mkdir(exist_ok=True)  # the dry run's folder goes inside the live run's
+        dry = run_dry(DryRunConfig(gait=gait, rate=rate, start_xy=start_xy, seed=cfg.seed), out / "dry-run",
+                      progress=False, plots=plots)
+        ds = dry.summary
+        report(f"  dry run: {ds['steps']} steps, {ds['displacement_m']:.3f} m in {ds['duration_s']:.1f} s "
+               f"({ds['speed_cm_s']:.2f} cm/s), stopped because {ds['stopped_because']}")
     robot, imu = connect(cfg, ccfg, safety)
     if on_connected is not None:
         on_connected(robot, imu)
@@ -387,16 +405,6 @@ def run_live(cfg: LiveRunConfig, out: str | Path, *, report: Callable[[str], Non
         except ValueError as exc:
             raise LiveRunRefused("--start-xy", f"the start pose at {start_xy} is out of reach: {exc}") from None
         checks = premotion_checks(robot, imu, ccfg, cfg, mount, report, prediction, q_start)
-        dry = None
-        if cfg.dry_run_first:
-            report("dry run of the identical settings first (bridge.dry_run) ...")
-            out.mkdir(exist_ok=True)  # the dry run's folder goes inside the live run's
-            rate = int(round(1.0 / robot.period))
-            dry = run_dry(DryRunConfig(gait=gait, rate=rate, start_xy=start_xy, seed=cfg.seed), out / "dry-run",
-                          progress=False, plots=plots)
-            ds = dry.summary
-            report(f"  dry run: {ds['steps']} steps, {ds['displacement_m']:.3f} m in {ds['duration_s']:.1f} s "
-                   f"({ds['speed_cm_s']:.2f} cm/s), stopped because {ds['stopped_because']}")
         far = float(np.max(np.abs(q_start - q_now)))
         checks["start_pose_distance_rad"] = far
         if far > START_TOLERANCE:
