@@ -475,6 +475,10 @@ def run_live(cfg: LiveRunConfig, out: str | Path, *, report: Callable[[str], Non
         except RobotError:  # the link is gone: the program's watchdog has stopped the arm
             pass
         finally:
+            try:  # what the controller said (its text messages: the servo program's faults, watchdogs)
+                controller_messages = [m.message for m in robot.client.messages()]
+            except Exception:
+                controller_messages = []
             robot.close()
             imu_stats = imu.stats()
             imu.close()
@@ -489,7 +493,8 @@ def run_live(cfg: LiveRunConfig, out: str | Path, *, report: Callable[[str], Non
                                  "link_losses": imu_stats.link_losses}
                 s["robot_link"] = {"hold_refreshes": robot.hold_refreshes, "watchdog_trips": robot.watchdog_trips,
                                    "scaled": robot.filter.scaled, "rejected": robot.filter.rejected,
-                                   "faults_seen": list(robot.faults_seen), "timing": robot.timing.figures()}
+                                   "faults_seen": list(robot.faults_seen), "timing": robot.timing.figures(),
+                                   "controller_messages": controller_messages[-50:]}
                 if result.stopped_because in ("robot_error",):
                     s["recover"] = recovery_advice(result.message)
                 s.update(summary)

@@ -8,6 +8,7 @@ Lean: 125 Hz (a CB3 controller), 4 steps. The walk itself (within 10 % of the dr
 Hz, loop timing) is measured by benchmarks/bench_live.py, not here."""
 from __future__ import annotations
 
+import json
 import math
 import os
 import signal
@@ -264,6 +265,42 @@ def test_sigint_stops_the_arm_and_keeps_the_run_folder(tmp_path):
     t_stop = stop if stop is not None else next(e["t"] for e in run.events if e["event"] == "phase"
                                                 and e.get("phase") in ("finish", "abort"))
     assert np.all(qd[t > t_stop + 0.2] < 0.02)  # the arm at rest after the stop ramp
+
+
+def test_stalled_host_is_stopped_by_the_controller_side(tmp_path):
+    """`rockwalk run` frozen mid-gait (SIGSTOP for 1 s, then SIGCONT): the host sends nothing, so the program on the
+    controller stops the arm on its own -- its stale-counter fault (here relaxed to 0.4 s) or its RTDE watchdog
+    (2 Hz) ending the program --, and the host, once it runs again, reads that fault, stops, and keeps its run
+    folder (exit 1)."""
+    out = tmp_path / "run"
+    with _emulator(tmp_path, steps=20) as emu:
+        cmd = [sys.executable, "-m", "scripts.rockwalk", "run", "--robot", emu.host, "--imu", emu.imu_url,
+               "--steps", "20", "--imu-timeout", str(RELAXED_IMU), "--relaxed-watchdogs", "--out", str(out),
+               "--quiet", "--no-plots", "--json"]
+        proc = subprocess.Popen(cmd, cwd=str(REPO), env=dict(os.environ, PYTHONPATH=str(REPO)),
+                                stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+
+        def freeze():
+            proc.send_signal(signal.SIGSTOP)
+            time.sleep(1.0)
+            proc.send_signal(signal.SIGCONT)
+
+        watcher = _when_event(out, "relocation", freeze, timeout=90)
+        try:
+            stdout, stderr = proc.communicate(timeout=120)
+        finally:
+            if proc.poll() is None:
+                proc.kill()
+        watcher.join(10)
+    assert proc.returncode == 1, (stdout[-500:], stderr[-2000:])
+    s = json.loads(stdout.strip().splitlines()[-1])
+    assert s["stopped_because"] == "robot_error", s["message"]
+    # the controller's own account (its text messages to the host): the program stopped the arm while the host
+    # was frozen. (The host's first words on waking vary: the stale fault read back, the program no longer
+    # PLAYING, or its own stall window over the frozen second.)
+    said = " | ".join(s["robot_link"]["controller_messages"])
+    assert "command counter stale, stopped" in said or "RTDE watchdog" in said, (said, s["message"])
+    _complete(out)
 
 
 def test_dashboard_commands_of_the_emulated_bench(tmp_path):
