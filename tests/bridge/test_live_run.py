@@ -311,3 +311,24 @@ def test_dashboard_commands_of_the_emulated_bench(tmp_path):
         time.sleep(0.3)
         assert emu.dashboard("emulator release").startswith("emulator: nothing to release")
         assert emu.dashboard("robotmode") == "Robotmode: RUNNING"
+
+
+def test_link_timing_counts_commands_that_missed_their_period():
+    """bridge.rtde.backend.LinkTiming on a scripted stream (8 ms periods): the command answering package n is on
+    time if package n+1 carries it in LAST_COUNTER; host -> controller times interpolate the packages'."""
+    from bridge.rtde.backend import LinkTiming
+
+    lt = LinkTiming()
+    counter, t = 0, 100.0
+    seen = 0
+    # packages 0..5; the answers to packages 2 and 3 come late (after the next period's package was made)
+    for n in range(6):
+        lt.on_package(t + 0.008 * n, 5.0 + 0.008 * n, seen, servoing=True)
+        counter += 1
+        lt.on_servo(t + 0.008 * n + 0.001, counter)
+        seen = counter if n not in (2, 3) else counter - 1  # what the program will have read by package n+1
+    f = lt.figures()
+    assert f["packages"] == 6 and lt.late == 2 and lt.on_time == 3 and lt.late_run == 2
+    assert f["arrival_ms"]["p50"] == pytest.approx(8.0) and f["response_ms"]["max"] == pytest.approx(1.0)
+    assert lt.to_controller([100.004])[0] == pytest.approx(5.004)
+    assert lt.to_controller([100.1])[0] == pytest.approx(5.04 + (100.1 - 100.04))  # beyond: the host's pace
