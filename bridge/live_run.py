@@ -55,6 +55,9 @@ START_TOLERANCE = 0.01
 RELAXED_HOST_WATCHDOG = 0.5
 RELAXED_RTDE_WATCHDOG_HZ = 2.0
 RELAXED_STALE = 0.4
+#: ... and the program's largest target step between two of its periods, in periods at the top joint speed (1
+#: normally): an emulator that falls behind ticks in bursts and so skips commands, each skip a double step
+RELAXED_STEP_PERIODS = 5
 
 
 @dataclass(frozen=True)
@@ -73,9 +76,10 @@ class LiveRunConfig:
     imu_check: float = 1.0  # s of IMU samples read before motion (rate, calibration)
     release_timeout: float | None = None  # s waiting for the hand to let go (default the supervisor's 120)
     imu_timeout: float | None = None  # s of IMU silence that stops the arm (default the supervisor's 0.03)
-    #: a rehearsal on a loaded machine only (loopback robots only): the servo program's stale limit 0.5 s and its
-    #: RTDE watchdog 2 Hz, the host watchdog 0.5 s -- instead of 40 ms, 100 ms and 50 ms, which a host descheduled
-    #: for longer trips (the arm stops, correctly). The walk is then about the controller, not the host's timing
+    #: a rehearsal on a loaded machine only (loopback robots only): the servo program's stale limit 0.4 s, its
+    #: RTDE watchdog 2 Hz and its largest target step 5 periods' worth, the host watchdog 0.5 s -- instead of 40
+    #: ms, 100 ms, one period and 50 ms, which a host (or emulator) descheduled for longer trips (the arm stops,
+    #: correctly). The walk is then about the controller, not the machine's timing
     relaxed_watchdogs: bool = False
     max_time: float | None = None  # s after the start before the walk is stopped (default from the steps)
     dry_run_first: bool = False
@@ -323,8 +327,11 @@ def connect(cfg: LiveRunConfig, ccfg: ControllerConfig, safety: SafetyConfig):
         from bridge.rtde import script as rs
 
         def script_config(period):  # RtdeRobot knows the period once connected
+            from twin.model.ur10 import UR10
+
             return rs.ServoScriptConfig.for_period(period, watchdog_hz=RELAXED_RTDE_WATCHDOG_HZ,
                                                    stale_limit=int(RELAXED_STALE / period),
+                                                   max_step=RELAXED_STEP_PERIODS * max(UR10.qd_max) * period,
                                                    stop_decel=float(safety.stop_decel))
 
     robot = RtdeRobot(cfg.robot, armed=cfg.armed, safety=safety, rtde_port=cfg.rtde_port, script_port=cfg.script_port,

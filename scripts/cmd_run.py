@@ -55,7 +55,8 @@ def add_arguments(p) -> None:
                         "IMU stream then arrives in bursts")
     p.add_argument("--relaxed-watchdogs", action="store_true",
                    help="a rehearsal on a loaded machine only (a loopback robot): the servo program's stale limit "
-                        "0.4 s and RTDE watchdog 0.5 s, the host watchdog 0.5 s, instead of 40 / 100 / 50 ms")
+                        "0.4 s, RTDE watchdog 0.5 s and largest step 5 periods' worth, the host watchdog 0.5 s, "
+                        "instead of 40 ms / 100 ms / 1 period / 50 ms")
     p.add_argument("--max-time", type=v.number(1.0, 36000.0, unit="s"), default=None,
                    help="stop the walk after this long, s (default: from the steps)")
     p.add_argument("--out", default=None, metavar="RUN_DIR", help="run folder (default runs/live-<time>)")
