@@ -292,14 +292,18 @@ def test_stalled_host_is_stopped_by_the_controller_side(tmp_path):
             if proc.poll() is None:
                 proc.kill()
         watcher.join(10)
+        time.sleep(0.2)
+        emulator_log = emu.log()
     assert proc.returncode == 1, (stdout[-500:], stderr[-2000:])
     s = json.loads(stdout.strip().splitlines()[-1])
     assert s["stopped_because"] == "robot_error", s["message"]
-    # the controller's own account (its text messages to the host): the program stopped the arm while the host
-    # was frozen. (The host's first words on waking vary: the stale fault read back, the program no longer
-    # PLAYING, or its own stall window over the frozen second.)
+    # the controller's own account: the program stopped the arm while the host was frozen -- its text messages to
+    # the host, when the host read them before it gave up the link, and the emulator's log (its RTDE watchdog,
+    # which ends the program half a second into the freeze). The host's first words on waking vary: the stale
+    # fault read back, the program no longer PLAYING, or its own stall window over the frozen second
     said = " | ".join(s["robot_link"]["controller_messages"])
-    assert "command counter stale, stopped" in said or "RTDE watchdog" in said, (said, s["message"])
+    assert ("command counter stale, stopped" in said or "RTDE watchdog" in said
+            or "RTDE watchdog" in emulator_log), (said, s["message"], emulator_log[-2000:])
     _complete(out)
 
 
