@@ -35,6 +35,9 @@ import numpy as np
 
 REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+
+import _loopback  # noqa: E402
 
 from bridge.emulated_bench import EmulatorProcess, truth_walk  # noqa: E402
 from bridge.live_run import LiveRunConfig, run_live  # noqa: E402
@@ -43,22 +46,7 @@ from twin.runs.folder import RunFolder  # noqa: E402
 
 
 def free_host() -> str:
-    import socket
-
-    for n in range(2, 250):
-        host = f"127.0.8.{n}"
-        ok = True
-        for port in (30004, 29999, 30003):
-            s = socket.socket()
-            try:
-                s.bind((host, port))
-            except OSError:
-                ok = False
-            finally:
-                s.close()
-        if ok:
-            return host
-    raise RuntimeError("no free loopback address")
+    return _loopback.free_host(8)
 
 
 def pct(a, scale=1.0) -> str:

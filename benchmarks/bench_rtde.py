@@ -18,7 +18,6 @@ from __future__ import annotations
 
 import argparse
 import os
-import socket
 import subprocess
 import sys
 import time
@@ -28,25 +27,15 @@ import numpy as np
 
 REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+
+import _loopback  # noqa: E402
 
 from bridge.rtde.client import RtdeClient  # noqa: E402
 
 
 def free_host() -> str:
-    for n in range(2, 250):
-        host = f"127.0.9.{n}"
-        ok = True
-        for port in (30004, 29999, 30003):
-            s = socket.socket()
-            try:
-                s.bind((host, port))
-            except OSError:
-                ok = False
-            finally:
-                s.close()
-        if ok:
-            return host
-    raise RuntimeError("no free loopback address")
+    return _loopback.free_host(9)
 
 
 def main(argv=None) -> int:

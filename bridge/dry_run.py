@@ -14,7 +14,6 @@ from __future__ import annotations
 
 import dataclasses
 import math
-import signal
 import sys
 import time
 from dataclasses import dataclass, field
@@ -23,6 +22,7 @@ from typing import Any
 
 import numpy as np
 
+from bridge.interrupts import sigterm_as_interrupt
 from bridge.pybullet_backend import PyBulletRobot
 from bridge.safety import SafetyConfig
 from twin.control.config import ControllerConfig, Workcell
@@ -291,21 +291,11 @@ def run_dry(cfg: DryRunConfig, out: str | Path, *, progress: bool = True, gui: b
             paper = paper_waypoints(gait, scene.kin, start_xy)
         ctl = RockWalkController(robot, imu, clock, ccfg, log=log, paper_plan=paper)
         max_time = cfg.max_time if cfg.max_time is not None else cfg.release_after + 2.2 * gait.steps * 1.6 + 10
-        previous = signal.getsignal(signal.SIGTERM)
-
-        def _term(signum, frame):
-            raise KeyboardInterrupt
-
-        try:
-            signal.signal(signal.SIGTERM, _term)
-        except ValueError:  # not in the main thread
-            previous = None
         result = ctl.result
         try:
-            ctl.run(max_time=max_time)
+            with sigterm_as_interrupt():
+                ctl.run(max_time=max_time)
         finally:
-            if previous is not None:
-                signal.signal(signal.SIGTERM, previous)
             if bar is not None:
                 bar.close()
             result = ctl.result

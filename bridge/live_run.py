@@ -35,7 +35,6 @@ from __future__ import annotations
 
 import dataclasses
 import math
-import signal
 import sys
 import time
 from dataclasses import dataclass, field
@@ -352,6 +351,7 @@ def run_live(cfg: LiveRunConfig, out: str | Path, *, report: Callable[[str], Non
     docstring). `confirm(question)` is asked before the arm moves to the start pose (None: refuse to move it);
     errors before any motion are LiveRunRefused (a ValueError), RobotError / ImuError from the connection."""
     from bridge.dry_run import DryRunConfig, default_start, run_dry
+    from bridge.interrupts import sigterm_as_interrupt
     from twin.control.controller import RockWalkController
     from twin.runs.folder import RunWriter
     from twin.runs.summary import summarize
@@ -457,21 +457,11 @@ def run_live(cfg: LiveRunConfig, out: str | Path, *, report: Callable[[str], Non
                                  paper_plan=paper)
         hold = ccfg.supervisor.release_timeout if gait.start == "hand" else 0.0
         max_time = cfg.max_time if cfg.max_time is not None else hold + 2.2 * gait.steps * 1.6 + 10
-        previous = signal.getsignal(signal.SIGTERM)
-
-        def _term(signum, frame):
-            raise KeyboardInterrupt
-
-        try:
-            signal.signal(signal.SIGTERM, _term)
-        except ValueError:  # not in the main thread
-            previous = None
         t_run = robot.clock.now()
         try:
-            ctl.run(max_time=t_run + max_time)
+            with sigterm_as_interrupt():
+                ctl.run(max_time=t_run + max_time)
         finally:
-            if previous is not None:
-                signal.signal(signal.SIGTERM, previous)
             if bar is not None:
                 bar.close()
         if dry is not None:
