@@ -30,10 +30,10 @@ After `max_rejects` consecutive rejections of the angles, or of the gyro with a 
 measurement (counted; the rates from that sample's gyro). Samples with non-finite fields, a non-increasing t_device, or a gap longer than `max_gap` are
 handled (skipped, skipped, re-initialisation) and counted; missing samples (sequence gaps) simply lengthen dt.
 
-Speed: filterpy's UnscentedKalmanFilter evaluates fx and hx one sigma point at a time in Python (~190 us per
-predict+update even with trivial models on this machine); `_BatchUKF` keeps filterpy's predict, sigma-point
-weights and unscented transform but evaluates the models on all sigma points at once (numpy) and does the
-(gated) update in a few matrix products.
+Speed: filterpy's UnscentedKalmanFilter evaluates fx and hx one sigma point at a time in Python, which then
+dominates the cost of a sample; `_BatchUKF` keeps filterpy's predict, sigma-point weights and unscented
+transform but evaluates the models on all sigma points at once (numpy) and does the (gated) update in a few
+matrix products (`python benchmarks/bench_estimator.py --part cost` prints the cost per sample).
 
 This module imports no pybullet.
 """
