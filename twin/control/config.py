@@ -123,8 +123,18 @@ class ControllerConfig:
     #: to the start pose: twin.estimation.heading) or "rate" (the estimator's psi_dot integrated, which drifts
     #: with the rate model's errors: about 1.3 deg/s in a turning dry run)
     heading_source: str = "imu"
+    #: follow the caged point along the rod: at each step's zero (object at rest, arm still) the distance AB
+    #: that makes the model's tilt the measured one (the fused orientation) is found, low-passed by this factor,
+    #: and the contact, the lean and the fall check's equilibrium tilt use it (0: keep the gait's ab). The cage
+    #: is a hole with 25.5 mm of clearance; the rod slides through it during a walk (a 40-step dry run: 45 mm,
+    #: the tilt 6 deg lower) and a model that keeps ab puts the pivot of every relocation off the contact.
+    track_ab: float = 0.5
+    track_ab_range: float = 0.15  # m, how far from the gait's ab the tracked one may go
 
     def __post_init__(self):
+        if not (isinstance(self.track_ab, (int, float)) and 0.0 <= self.track_ab <= 1.0):
+            raise ValueError(f"controller track_ab must be in [0, 1], got {self.track_ab!r}")
+        _pos("track_ab_range (m)", self.track_ab_range, 0.0, 0.5)
         if self.heading_source not in ("imu", "rate"):
             raise ValueError(f"controller heading_source must be 'imu' or 'rate', got {self.heading_source!r}")
         if not (isinstance(self.damping, (int, float)) and math.isfinite(self.damping) and self.damping >= 0):

@@ -69,7 +69,11 @@ class RockWalkController:
         self.params = ur10.UR10 if cfg.workcell.arm == "ur10" else ur10.UR10E
         self.preset = load_preset(cfg.preset)
         self.model = RockingModel(self.preset, gait.ab, gait.hee, damping=cfg.damping)
-        self.kin = self.model.kin
+        self.kin = self.model.kin  # the gait's: ab as commanded
+        #: the caged point's distance from B as the measured tilt says (config.track_ab), and its kinematics
+        self.ab_eff = gait.ab
+        self.resets = 0  # estimator re-initialisations survived while walking (the measured tilt in range)
+        self.kin_eff = self.kin
         est_cfg = estimator_config or EstimatorConfig(preset=cfg.preset, ab=gait.ab, hee=gait.hee,
                                                       damping=cfg.damping)
         if abs(est_cfg.ab - gait.ab) > 1e-9 or abs(est_cfg.hee - gait.hee) > 1e-9:
@@ -158,7 +162,7 @@ class RockWalkController:
         return self.planner.base(p_world)
 
     def _configuration(self, apex_w, psi: float, phi: float):
-        return self.kin.configuration(np.array([apex_w[0], apex_w[1], self.config.gait.hee]), psi, phi)
+        return self.kin_eff.configuration(np.array([apex_w[0], apex_w[1], self.config.gait.hee]), psi, phi)
 
     def _statics(self, apex_w, psi: float, phi: float):
         """(rod direction, holding force) at a configuration, world."""
@@ -306,8 +310,18 @@ class RockWalkController:
                 self.result.amplitudes.append(self._side_max)
             self._side, self._side_max = side, abs(est.phi)
         if est.reset and self.phase is Phase.WALK:
-            self._stop(StopReason.FALL, "the estimator re-initialised while walking (the motion left its model)")
-            return
+            # the filter started again (the motion left its model for a moment: a knock, or a jolt of the arm);
+            # whether the object fell, the measured tilt says (the fused orientation, not the filter's state)
+            sup = self.config.supervisor
+            z = self.estimator.last_z
+            theta_eq = self.kin_eff.tilt(0.0, self.config.gait.hee)
+            if (z is None or not abs(float(z[0]) - theta_eq) <= sup.tilt_margin
+                    or not abs(float(z[1])) <= sup.phi_max):
+                self._stop(StopReason.FALL, "the estimator re-initialised while walking and the measured tilt is "
+                                            "outside the safe range (the motion left its model)")
+                return
+            self.resets += 1
+            self.log.event("estimator_reset", now, theta_measured=float(z[0]), phi_measured=float(z[1]))
         zp = self.predictor.update(est)
         if self.threshold is None:
             ev = zp
@@ -331,9 +345,10 @@ class RockWalkController:
         if self.phase in (Phase.WALK, Phase.SWING_UP) and not self._moved_within(now - sup.after_move, now):
             # not during a relocation (and `after_move` after it): the fused orientation the estimator reads is
             # off by the apex's acceleration then (the BNO055 takes it for tilt), and the fixed-apex model too
-            if abs(est.theta - self.theta_eq) > sup.tilt_margin or abs(est.phi) > sup.phi_max:
+            theta_eq = self.kin_eff.tilt(0.0, self.config.gait.hee) if self.kin_eff is not self.kin else self.theta_eq
+            if abs(est.theta - theta_eq) > sup.tilt_margin or abs(est.phi) > sup.phi_max:
                 self._stop(StopReason.FALL, f"the object left the safe range: theta {math.degrees(est.theta):.1f}"
-                                            f" deg (equilibrium {math.degrees(self.theta_eq):.1f}), phi "
+                                            f" deg (equilibrium {math.degrees(theta_eq):.1f}), phi "
                                             f"{math.degrees(est.phi):.1f} deg")
                 return
         if self.phase is Phase.WALK and self.t_last_zero is not None:
@@ -380,6 +395,8 @@ class RockWalkController:
         self._last_signed_arrival = phi
         amp = abs(phi - self.phi_offset)
         gait, sup = self.config.gait, self.config.supervisor
+        if self.phase is Phase.WALK:
+            self._track_ab(amp)
         psi_zero = self.psi + (est.psi_dot * (ev.t_zero_host - now) if est is not None else 0.0)
         # where the rod touches the ring now: the holding force turns as the object rocks, and the rod rolls
         # round the ring with it, so the apex is found again from the hole's centre at every zero
@@ -434,7 +451,7 @@ class RockWalkController:
             turn, self._pending_turn = 0.5 * tau, 0.5 * tau
         elif self._pending_turn:
             turn, self._pending_turn = self._pending_turn, 0.0
-        sense = forward_sense(self.kin, phi, gait.hee)
+        sense = forward_sense(self.kin_eff, phi, gait.hee)
         t_start = max(ev.t_zero_host + gait.move.timing, now + self.lag)
         if gait.kind == "paper":
             k = self.steps  # waypoint k is the apex after the k-th relocation
@@ -470,10 +487,43 @@ class RockWalkController:
         self.move = move
         rec = {"index": move.index, "t_zero": move.t_zero, "t_start": move.t_start, "duration": move.duration,
                "angle": move.angle, "delta": move.delta, "turn": move.turn, "amplitude": move.amplitude,
+               "ab_tracked": self.ab_eff,
                "apex_start": move.apex0.tolist(), "apex_end": move.apex_end().tolist(),
                "contact": contact_w.tolist(), "pivot": move.pivot.tolist()}
         self.result.relocations.append(rec)
         self.log.event("relocation", now, **rec)
+
+    def _track_ab(self, amp: float) -> None:
+        """config.track_ab: the AB whose model tilt at |phi| = amp and the gait's height is the tilt measured
+        now (the fused orientation, the object at rest at a zero), low-passed into ab_eff."""
+        k = self.config.track_ab
+        z = self.estimator.last_z
+        if k <= 0.0 or z is None or not math.isfinite(float(z[0])):
+            return
+        from scipy.optimize import brentq
+
+        from twin.model.kinematics import ConeKinematics
+
+        gait, geom = self.config.gait, self.preset.geometry
+        span = self.config.track_ab_range
+        theta_m = float(z[0])
+
+        def tilt_error(ab: float) -> float:
+            return ConeKinematics(geom, ab).tilt(amp, gait.hee) - theta_m
+
+        lo, hi = max(gait.ab - span, gait.hee + 1e-3), min(gait.ab + span, geom.rod_length)
+        try:
+            f_lo, f_hi = tilt_error(lo), tilt_error(hi)
+            if f_lo * f_hi > 0:  # beyond the range: the nearer end
+                ab = lo if abs(f_lo) < abs(f_hi) else hi
+            else:
+                ab = brentq(tilt_error, lo, hi, xtol=1e-5)
+        except ValueError:
+            return
+        new = self.ab_eff + k * (ab - self.ab_eff)
+        if abs(new - self.kin_eff.ab) > 5e-4:
+            self.kin_eff = ConeKinematics(geom, new)
+        self.ab_eff = new
 
     def _tool(self, move: Relocation, u: float) -> np.ndarray:
         return self.planner.tool(move, u)
