@@ -512,12 +512,20 @@ class RockWalkController:
             return ConeKinematics(geom, ab).tilt(amp, gait.hee) - theta_m
 
         lo, hi = max(gait.ab - span, gait.hee + 1e-3), min(gait.ab + span, geom.rod_length)
+        for _ in range(8):  # a short AB cannot reach the apex height at this rocking angle: start nearer
+            try:
+                f_lo = tilt_error(lo)
+                break
+            except ValueError:
+                lo = 0.5 * (lo + gait.ab)
+        else:
+            return
         try:
-            f_lo, f_hi = tilt_error(lo), tilt_error(hi)
+            f_hi = tilt_error(hi)
             if f_lo * f_hi > 0:  # beyond the range: the nearer end
                 ab = lo if abs(f_lo) < abs(f_hi) else hi
             else:
-                ab = brentq(tilt_error, lo, hi, xtol=1e-5)
+                ab = brentq(tilt_error, lo, hi, xtol=1e-8)
         except ValueError:
             return
         new = self.ab_eff + k * (ab - self.ab_eff)

@@ -124,6 +124,10 @@ class EstimatorConfig:
     max_rejects: int = 10  # consecutive angle rejections (or gyro jumps) before re-initialising
     jump_rate: float = math.radians(5.0)  # rad/s: a rejected gyro is a jump of the rates if its residual exceeds this
     jump_fraction: float = 0.25  # ... and this fraction of the measured rate
+    # s of device time after an apex move (the moving mode's end) during which gyro jumps are not counted: a move
+    # changes the rates beyond the free model, and the state it leaves behind takes a few samples to settle (a
+    # 100-step dry run re-initialised three times 0.3-0.5 s after moves, and lost its steps after each)
+    jump_guard: float = 0.6
     max_gap: float = 0.5  # s of t_device without samples before re-initialising
     max_substep: float = 0.01  # s, process-model sub-step
     table_step: float = 5e-4  # rad, phi grid of the tabulated dynamics
@@ -142,7 +146,7 @@ class EstimatorConfig:
                 raise ValueError(f"estimator {name} must be a positive number, got {v!r}")
         for name in ("damping", "tilt_noise", "rate_dev_sd", "rate_dev_sd_moving", "accel_noise_moving",
                      "angle_noise_moving", "bias_walk", "sigma_beta",
-                     "sample_delay", "sample_age_sd", "tilt_error_sd", "stiffness_sd0", "jump_rate", "jump_fraction", "tilt_anchor_tau", "tilt_dev_sd",
+                     "sample_delay", "sample_age_sd", "tilt_error_sd", "stiffness_sd0", "jump_rate", "jump_fraction", "jump_guard", "tilt_anchor_tau", "tilt_dev_sd",
                      "move_settle", "gyro_noise_moving", "learn_settle",
                      "fusion_gain_sd0", "fusion_gain_walk", "gyro_scale_sd", "learn_start",
                      "stiffness_walk", "damping_sd0", "damping_walk"):
@@ -371,6 +375,7 @@ class RockingEstimator:
         self._apex_flag = False
         self._settle_until: float | None = None
         self._learn_from: float | None = None  # device time from which the parameters are learnt again
+        self._jump_guard_until: float | None = None  # device time until which gyro jumps are not counted
         self._prior_pending = False  # the parameters' prior variance is still to be opened (at learn_start)
         self._held = False
         self.last_z: np.ndarray | None = None  # the last sample's measurement [theta_m, phi_m, gyro x y z]
@@ -423,6 +428,7 @@ class RockingEstimator:
             self._Rm = np.diag([ang ** 2] * 2 + [gyr ** 2] * 3)
         if self._moving and not moving:
             self._learn_from = (self._t if self._t is not None else -math.inf) + cfg.learn_settle
+            self._jump_guard_until = (self._t if self._t is not None else -math.inf) + cfg.jump_guard
         self._moving = moving
         if not moving:
             self._settle_until = None
@@ -849,7 +855,8 @@ class RockingEstimator:
                 self._t = t
                 used = self._update(z)
                 self._rejects = 0 if used[0] else self._rejects + 1
-                self._gyro_rejects = self._gyro_rejects + 1 if self._jump else 0
+                guarded = self._moving or (self._jump_guard_until is not None and t < self._jump_guard_until)
+                self._gyro_rejects = self._gyro_rejects + 1 if (self._jump and not guarded) else 0
                 if self._rejects >= cfg.max_rejects or self._gyro_rejects >= cfg.max_rejects:
                     self._initialise(z, t)
                     st.resets += 1
