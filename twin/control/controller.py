@@ -1,5 +1,10 @@
 """The rock-and-walk controller: one state machine, the same on the twin and on a UR10.
 
+Why this file is long (about 700 lines): it is one state machine whose phases, zero handling, relocations,
+supervision and logging share the run state (the held pose, the running move, the tracked heading and caged
+point, the regulator); what stands alone is beside it: twin.control.relocation (the move and its joint path),
+twin.control.phases (phases, stop reasons, the result), twin.control.config, twin.control.workspace.
+
 It talks to a Robot (sync / servo_j / stop), an Imu (read) and a Clock (now) -- twin.robot.interfaces -- and
 nothing else: which backend drives the arm, it never knows. Each control period:
 

@@ -1,5 +1,12 @@
 """Rocking-state estimator: an unscented Kalman filter (filterpy 2.0.0) on the BNO055's quaternion and gyro.
 
+Why this file is long (about 800 lines): it is one filter, and its parts -- the process and measurement models,
+the gated update, the fusion replica, the online stiffness and damping, the apex-moving mode and the
+re-initialisation rules -- all read and write the same state and covariance; split, each part would reach into
+the others' private state. The pieces that stand alone live beside it: the tabulated dynamics
+(twin.estimation.reduced), the batched UKF (twin.estimation.batch_ukf), the mount (twin.estimation.mount), the
+heading (twin.estimation.heading).
+
 State (8): x = [phi, phi_dot, theta, theta_dot, psi_dot, b_x, b_y, b_z]
     phi, theta  rocking angle and tilt (twin.model.kinematics convention R = Rz(psi) Rz(pi/2) Ry(theta) Rz(phi))
     theta_dot, psi_dot  tilt and heading rates
@@ -44,14 +51,16 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
-from filterpy.kalman import MerweScaledSigmaPoints, UnscentedKalmanFilter
-from scipy.linalg.lapack import dposv, dpotrf
+from scipy.linalg.lapack import dposv
 
 from twin.config import finite_tuple, load_toml, read_toml
 from twin.model.dynamics import RockingModel
 from twin.model.geometry import load_preset
 from twin.robot.interfaces import ImuSample
+from twin.estimation.batch_ukf import BatchSigmaPoints as _BatchSigmaPoints
+from twin.estimation.batch_ukf import BatchUKF as _BatchUKF
 from twin.estimation.mount import MountConfig
+from twin.estimation.reduced import ReducedTable  # noqa: F401 (re-exported: the predictor and tests use it here)
 
 NX = 8
 NZ = 5
@@ -173,96 +182,7 @@ def load_estimator_config(path: str | Path) -> EstimatorConfig:
 
 
 # ---- tabulated reduced dynamics ----------------------------------------------------------------------------------
-class ReducedTable:
-    """phi_ddot(phi, phi_dot) of RockingModel's reduced fixed-apex form at one apex height, tabulated.
-
-    phi_ddot = -(a(phi) phi_dot^2 + k b(phi) + c e(phi) phi_dot) with a = M'/(2M), b = V'/M, e = kd/M, linear
-    interpolation on a uniform phi grid (clamped outside it); k (stiffness scale) and c (damping) default to 1 and
-    the table's `damping`. Also V(phi) and M(phi) for energies.
-
-    The stiffness scale k multiplies the potential term only: k = 1/r^2 is the model's conservative dynamics with
-    time stretched by r (phi(t) -> phi(t / r) leaves a phi_dot^2 invariant), so the period scales as 1/sqrt(k)."""
-
-    def __init__(self, model: RockingModel, h: float, step: float = 5e-4, span: float = math.radians(60.0),
-                 damping: float | None = None):
-        n = int(math.ceil(span / step))
-        self.phi0 = -n * step
-        self.step = step
-        self.grid = np.arange(-n, n + 1) * step
-        terms = np.array([model.reduced_terms(float(p), h) for p in self.grid])
-        m, dm, v, dv, kd = terms.T
-        self.a = 0.5 * dm / m
-        self.b = dv / m
-        self.e = kd / m
-        self.m = m
-        self.v = v
-        self.damping = model.damping if damping is None else float(damping)
-        self.h = h
-        self._al, self._bl, self._el = self.a.tolist(), self.b.tolist(), self.e.tolist()
-        self._n = len(self.grid)
-        coef = np.vstack([self.a, self.b, self.e])
-        self._c0 = coef[:, :-1].copy()  # value at the left node of each cell
-        self._c1 = np.diff(coef, axis=1)  # slope per cell
-
-    def terms(self, phi: np.ndarray):
-        """(a, b, e) at the angles phi (arrays; linear interpolation, clamped at the table's ends)."""
-        x = np.clip((phi - self.phi0) * (1.0 / self.step), 0.0, self._n - 1.000001)
-        i = x.astype(np.intp)
-        f = x - i
-        return self._c0[:, i] + f * self._c1[:, i]
-
-    def accel(self, phi: np.ndarray, w: np.ndarray, stiffness=1.0, damping=None) -> np.ndarray:
-        """phi_ddot for arrays (stiffness scale and damping: scalars or arrays like phi; damping None: the table's)."""
-        a, b, e = self.terms(phi)
-        c = self.damping if damping is None else damping
-        return -((a * w + c * e) * w + stiffness * b)
-
-    def accel_scalar(self, phi: float, w: float, stiffness: float = 1.0, damping: float | None = None) -> float:
-        x = (phi - self.phi0) / self.step
-        i = int(x)
-        if i < 0:
-            i, f = 0, 0.0
-        elif i >= self._n - 1:
-            i, f = self._n - 2, 1.0
-        else:
-            f = x - i
-        al, bl, el = self._al, self._bl, self._el
-        a = al[i] + f * (al[i + 1] - al[i])
-        b = bl[i] + f * (bl[i + 1] - bl[i])
-        e = el[i] + f * (el[i + 1] - el[i])
-        c = self.damping if damping is None else damping
-        return -(a * w * w + stiffness * b + c * e * w)
-
-    def energy(self, phi: float, w: float) -> float:
-        return 0.5 * float(np.interp(phi, self.grid, self.m)) * w * w + float(np.interp(phi, self.grid, self.v))
-
-
 # ---- the filter ---------------------------------------------------------------------------------------------------
-class _BatchSigmaPoints(MerweScaledSigmaPoints):
-    """Van der Merwe's scaled sigma points (filterpy's weights), built without a Python loop."""
-
-    def sigma_points(self, x, P):
-        lam = self.alpha ** 2 * (self.n + self.kappa) - self.n
-        U, info = dpotrf((lam + self.n) * P, lower=0, clean=1)
-        if info != 0:  # not positive definite (round-off): symmetrise and regularise
-            Ps = 0.5 * (P + P.T) + 1e-12 * np.eye(self.n)
-            U, info = dpotrf((lam + self.n) * Ps, lower=0, clean=1)
-            if info != 0:
-                raise np.linalg.LinAlgError("state covariance is not positive definite")
-        x = np.asarray(x, dtype=float)
-        return np.vstack([x, x + U, x - U])  # rows of U: U^T U = (lam + n) P
-
-
-class _BatchUKF(UnscentedKalmanFilter):
-    """filterpy's UKF with the process model applied to all sigma points at once."""
-
-    fx_batch = None  # set by RockingEstimator
-
-    def compute_process_sigmas(self, dt, fx=None, **fx_args):
-        sigmas = self.points_fn.sigma_points(self.x, self.P)
-        self.sigmas_f = self.fx_batch(sigmas, dt)
-
-
 @dataclass(frozen=True)
 class RockingEstimate:
     """The filter's state after one sample (time stamps of that sample)."""
