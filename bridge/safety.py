@@ -75,8 +75,6 @@ class SafetyConfig:
             v = getattr(self, name)
             if len(v) != 6 or not all(isinstance(x, (int, float)) and math.isfinite(x) for x in v):
                 raise ValueError(f"{name} must be 6 finite numbers, got {v!r}")
-        if any(lo + 2 * self.joint_margin >= hi for lo, hi in zip(self.joint_min, self.joint_max)):
-            raise ValueError("joint_min + 2 joint_margin must be below joint_max for every joint")
         if any(v <= 0 for v in self.joint_speed_max):
             raise ValueError(f"joint_speed_max must be positive, got {self.joint_speed_max!r}")
         for name in ("speed_fraction",):
@@ -91,6 +89,8 @@ class SafetyConfig:
             v = getattr(self, name)
             if not (math.isfinite(v) and v >= 0):
                 raise ValueError(f"{name} must be >= 0, got {v!r}")
+        if any(lo + 2 * self.joint_margin >= hi for lo, hi in zip(self.joint_min, self.joint_max)):
+            raise ValueError("joint_min + 2 joint_margin must be below joint_max for every joint")
         if not (math.isfinite(self.floor_z) and math.isfinite(self.z_max) and self.floor_z + self.floor_clearance < self.z_max):
             raise ValueError("floor_z + floor_clearance must be below z_max")
         if self.jump_policy not in JUMP_POLICIES:
