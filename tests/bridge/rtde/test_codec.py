@@ -246,3 +246,259 @@ def test_output_table_types_match_the_rtde_guide():
     assert fields.INPUTS["speed_slider_fraction"] == "DOUBLE"
     assert fields.INPUTS["standard_digital_output_mask"] == "UINT8"
     assert "output_int_register_0" not in fields.INPUTS
+
+
+# ---- pinned by mutation testing (issue 15): values past 127, size limits, every error named ----------------------
+def _exact(exc, msg, fn, *args, **kw):
+    with pytest.raises(exc) as e:
+        fn(*args, **kw)
+    assert str(e.value) == msg
+    return e.value
+
+
+def test_constants_and_error_types():
+    assert (codec.HEADER_SIZE, codec.MAX_PACKET_SIZE, codec.PROTOCOL_V1, codec.PROTOCOL_V2) == (3, 65535, 1, 2)
+    assert [int(t) for t in PacketType] == [86, 118, 77, 79, 73, 83, 80, 85]
+    assert codec.PACKET_TYPES == frozenset([86, 118, 77, 79, 73, 83, 80, 85])
+    assert [int(v) for v in codec.MessageLevel] == [0, 1, 2, 3]
+    assert (codec.NOT_FOUND, codec.IN_USE) == ("NOT_FOUND", "IN_USE")
+    assert issubclass(codec.MalformedPacket, ValueError) and issubclass(codec.TruncatedPacket, codec.MalformedPacket)
+    assert issubclass(codec.UnknownPacketType, codec.MalformedPacket)
+    assert issubclass(codec.ConnectionClosed, ConnectionError) and issubclass(codec.PacketTimeout, TimeoutError)
+    e = codec.RecipeError("x")
+    assert isinstance(e, ValueError) and e.not_found == () and e.in_use == ()
+
+
+def test_packet_size_limit_both_sides():
+    b = codec.encode_packet(PacketType.DATA_PACKAGE, b"\xab" * 65532)  # size field 65535: the largest packet
+    assert b[:3] == b"\xff\xffU" and len(b) == 65535
+    assert codec.decode_packet(b) == (0x55, b"\xab" * 65532)
+    _exact(codec.MalformedPacket, "payload of 65533 bytes does not fit one RTDE packet (max 65532)",
+           codec.encode_packet, PacketType.DATA_PACKAGE, b"\x00" * 65533)
+    assert codec.encode_packet(PacketType.START) == b"\x00\x03S"  # the smallest: a header alone
+    assert codec.decode_packet(b"\x00\x03S") == (0x53, b"")
+
+
+def test_header_checks_exact():
+    codec.check_header(3, 0x55)
+    _exact(codec.MalformedPacket, "packet size field 2 is smaller than the 3-byte header", codec.check_header, 2, 0x55)
+    _exact(codec.UnknownPacketType, "unknown RTDE packet type 90 ('Z')", codec.check_header, 3, 90)
+    _exact(codec.UnknownPacketType, "unknown RTDE packet type 32 (' ')", codec.check_header, 3, 32)
+    _exact(codec.UnknownPacketType, "unknown RTDE packet type 126 ('~')", codec.check_header, 3, 126)
+    for t in (0, 31, 127, 200):
+        _exact(codec.UnknownPacketType, f"unknown RTDE packet type {t} ('?')", codec.check_header, 3, t)
+
+
+def test_decode_packet_exact():
+    for n in (0, 1, 2):
+        _exact(codec.TruncatedPacket, f"{n} bytes are not even a header", codec.decode_packet, b"\x00\x03S"[:n])
+    _exact(codec.MalformedPacket, "packet size field says 4 bytes, got 5", codec.decode_packet, b"\x00\x04S\x01\x02")
+    # a size field past 255 (two bytes, big-endian)
+    payload = bytes(range(256)) + b"\x07"
+    assert codec.decode_packet(struct.pack(">HB", 260, 0x55) + payload) == (0x55, payload)
+
+
+def test_buffer_partial_header_payload_and_len():
+    buf = codec.PacketBuffer()
+    assert len(buf) == 0 and buf.pop() is None and buf.pop_all() == []
+    buf.feed(b"\x00\x05")
+    assert buf.pop() is None and len(buf) == 2
+    buf.feed(b"V\x00")  # a whole header with the payload incomplete: nothing yet
+    assert buf.pop() is None and len(buf) == 4
+    buf.feed(b"\x02\x00\x03")  # the rest, and the start of a header-only packet
+    assert buf.pop() == (0x56, b"\x00\x02") and len(buf) == 2
+    buf.feed(b"S")
+    assert buf.pop_all() == [(0x53, b"")] and len(buf) == 0
+    bad = codec.PacketBuffer()
+    bad.feed(b"\x00\x09Z")  # an unknown type is refused as soon as the header is whole
+    with pytest.raises(codec.UnknownPacketType):
+        bad.pop()
+
+
+def test_reader_blocking_read_and_messages():
+    a, b = _pair()
+    try:
+        r = codec.PacketReader(a, chunk=2)  # tiny reads: the packet is put together across recv calls
+        b.sendall(codec.pack_version_reply((200, 300, 70000, 2**32 - 1)))
+        assert r.read(None) == (ord("v"), struct.pack(">IIII", 200, 300, 70000, 2**32 - 1))
+        assert a.gettimeout() is None  # a blocking read leaves the socket blocking
+        _exact(codec.PacketTimeout, "no complete RTDE packet within 0.020 s (0 bytes pending)", r.read, 0.02)
+        r2 = codec.PacketReader(a)
+        b.sendall(b"\x00\x03S\x00\x03P")
+        assert r2.read(1.0) == (0x53, b"")
+        assert r2.read(0.0) == (0x50, b"")  # a whole packet already read comes back even with no time left
+        b.sendall(b"\x00\x05V")
+        with pytest.raises(codec.PacketTimeout, match=r"\(3 bytes pending\)$"):
+            r.read(0.02)
+        b.close()
+        _exact(codec.TruncatedPacket, "connection closed inside a packet (3 bytes pending)", r.read, 1.0)
+    finally:
+        a.close()
+    a2, b2 = _pair()
+    b2.close()
+    _exact(codec.ConnectionClosed, "connection closed by peer", codec.PacketReader(a2).read, None)
+    a2.close()
+
+
+def test_scalar_messages_past_127_and_lengths():
+    assert codec.pack_protocol_request(0x1234) == b"\x00\x05V\x12\x34"
+    assert codec.unpack_protocol_request(b"\xff\xfe") == 0xFFFE
+    _exact(codec.MalformedPacket, "'V' request: payload must be 2 bytes, got 3", codec.unpack_protocol_request, b"\0\0\0")
+    assert codec.unpack_success("'S' reply", b"\x01") is True
+    assert codec.unpack_success("'S' reply", b"\xff") is True
+    assert codec.unpack_success("'S' reply", b"\x00") is False
+    _exact(codec.MalformedPacket, "'S' reply: payload must be 1 bytes, got 0", codec.unpack_success, "'S' reply", b"")
+    _exact(codec.MalformedPacket, "'S' reply: payload must be 1 bytes, got 2", codec.unpack_success, "'S' reply",
+           b"\x01\x01")
+    big = (200, 65536, 2**31 + 1, 2**32 - 1)
+    b = codec.pack_version_reply(big)
+    assert b == b"\x00\x13v" + bytes.fromhex("000000c8" "00010000" "80000001" "ffffffff")
+    assert codec.unpack_version_reply(b[3:]) == big
+    _exact(codec.MalformedPacket, "'v' reply: payload must be 16 bytes, got 17", codec.unpack_version_reply, b"\0" * 17)
+    for bad in ((5, 11, 2), (5, 11, 2, 0, 1)):
+        _exact(ValueError, f"controller_version must have 4 parts (major, minor, bugfix, build), got {bad!r}",
+               codec.pack_version_reply, bad)
+
+
+def test_text_messages_lengths_levels_and_truncation():
+    long_m, long_s = "m" * 300, "s" * 256
+    b = codec.pack_text_message(codec.TextMessage(long_m, long_s, codec.MessageLevel.EXCEPTION))
+    assert b[3] == 255 and b[3 + 1 + 255] == 255 and b[-1] == 0 and len(b) == 3 + 1 + 255 + 1 + 255 + 1
+    assert codec.unpack_text_message(b[3:]) == codec.TextMessage("m" * 255, "s" * 255, 0)
+    # exactly 255 fits whole; a 200-byte message (length byte past 127) round-trips
+    for n in (128, 200, 255):
+        m = codec.TextMessage("x" * n, "src", 3)
+        assert codec.unpack_text_message(codec.pack_text_message(m)[3:]) == m
+    # the default level is INFO, the default source empty
+    assert codec.pack_text_message(codec.TextMessage("ok")) == b"\x00\x08M\x02ok\x00\x03"
+    # v1: the level byte, then the whole message (no length byte, no 255 cut)
+    v1 = codec.pack_text_message(codec.TextMessage(long_m, "ignored", 200), protocol=1)
+    assert v1[:4] == struct.pack(">HB", 3 + 1 + 300, ord("M")) + b"\xc8"
+    assert codec.unpack_text_message(v1[3:], protocol=1) == codec.TextMessage(long_m, "", 200)
+    assert codec.unpack_text_message(b"\x02", protocol=1) == codec.TextMessage("", "", 2)
+    # non-UTF-8 bytes are replaced, not raised
+    assert codec.unpack_text_message(b"\x01\xff\x00\x01", protocol=2).message == "\ufffd"
+    assert codec.unpack_text_message(b"\x01\xff", protocol=1).message == "\ufffd"
+
+
+@pytest.mark.parametrize("payload, msg", [
+    (b"", "'M' (v2): empty payload"),
+    (b"\x02h", "'M' (v2): message length 2 overruns the 2-byte payload"),
+    (b"\x02hi", "'M' (v2): message length 2 overruns the 3-byte payload"),  # truncated before the source length
+    (b"\x02hi\x00", "'M' (v2): source length 0 does not fit the 4-byte payload"),  # truncated before the level
+    (b"\x02hi\x02a\x03", "'M' (v2): source length 2 does not fit the 6-byte payload"),
+    (b"\x02hi\x00\x03\x00", "'M' (v2): source length 0 does not fit the 6-byte payload"),  # a byte too many
+    (b"\xc8" + b"x" * 10, "'M' (v2): message length 200 overruns the 11-byte payload"),
+])
+def test_truncated_text_messages_are_malformed_not_index_errors(payload, msg):
+    _exact(codec.MalformedPacket, msg, codec.unpack_text_message, payload)
+
+
+def test_truncated_text_message_every_prefix_is_malformed():
+    whole = codec.pack_text_message(codec.TextMessage("hello", "src", 1))[3:]
+    assert codec.unpack_text_message(whole) == codec.TextMessage("hello", "src", 1)
+    for n in range(len(whole)):
+        with pytest.raises(codec.MalformedPacket):
+            codec.unpack_text_message(whole[:n])
+    _exact(codec.MalformedPacket, "'M' (v1): empty payload, expected a level byte", codec.unpack_text_message, b"",
+           protocol=1)
+
+
+def test_split_csv():
+    assert codec.split_csv(" a , b,,c, ") == ["a", "b", "c"]
+    assert codec.split_csv(b"a,b") == ["a", "b"] and codec.split_csv(b"") == []
+    with pytest.raises(codec.MalformedPacket, match=r"^field list is not ASCII text: 'ascii' codec can't decode"):
+        codec.split_csv(b"a,\xe9")
+
+
+def test_signed_and_unsigned_fields_past_127_golden():
+    r = Recipe(200, ("i", "u", "b", "v", "w", "l"), ("INT32", "UINT32", "UINT8", "VECTOR6INT32", "VECTOR6UINT32",
+                                                    "UINT64"))
+    vals = {"i": -2, "u": 2**32 - 2, "b": 200, "v": (-1, 2**31 - 1, -2**31, 128, -129, 0),
+            "w": (2**32 - 1, 128, 255, 256, 0, 2**31), "l": 2**64 - 1}
+    b = r.pack(vals)
+    expect = (b"\xc8" + bytes.fromhex("fffffffe" "fffffffe" "c8")
+              + bytes.fromhex("ffffffff" "7fffffff" "80000000" "00000080" "ffffff7f" "00000000")
+              + bytes.fromhex("ffffffff" "00000080" "000000ff" "00000100" "00000000" "80000000")
+              + bytes.fromhex("ffffffffffffffff"))
+    assert b == struct.pack(">HB", 3 + len(expect), 0x55) + expect
+    assert r.size == len(expect) == 1 + 4 + 4 + 1 + 24 + 24 + 8
+    assert r.unpack(expect) == vals
+    assert codec.data_recipe_id(expect) == 200
+    _exact(codec.MalformedPacket, "'U': empty payload, expected a recipe id", codec.data_recipe_id, b"")
+    # the signed/unsigned ranges are the wire's: one past either end does not fit
+    for name, v in (("i", 2**31), ("i", -2**31 - 1), ("u", -1), ("u", 2**32), ("b", 256), ("b", -1), ("l", -1)):
+        with pytest.raises(ValueError, match="^data package values do not fit recipe 200: "):
+            r.pack({**vals, name: v})
+    r.pack({**vals, "i": -2**31, "u": 0, "b": 0, "l": 0})
+
+
+def test_recipe_checks_exact():
+    _exact(codec.RecipeError, "recipe has 2 names but 1 types", Recipe, 1, ("a", "b"), ("DOUBLE",))
+    for rid in (-1, 256):
+        _exact(codec.RecipeError, f"recipe id must fit a uint8, got {rid}", Recipe, rid, ("a",), ("DOUBLE",))
+    assert Recipe(0, ("a",), ("DOUBLE",)).recipe_id == 0 and Recipe(255, ("a",), ("DOUBLE",)).pack([1.0])[3] == 255
+    e = _exact(codec.RecipeError, "recipe refused: b=NOT_FOUND, c=IN_USE, d=FLOAT", Recipe, 1, ("a", "b", "c", "d"),
+               ("DOUBLE", "NOT_FOUND", "IN_USE", "FLOAT"))
+    assert e.not_found == ("b",) and e.in_use == ("c",)
+    r = Recipe(4, ("q", "t"), ("VECTOR6D", "DOUBLE"))
+    _exact(ValueError, "data package lacks value(s) for ['q', 't']", r.pack, {})
+    _exact(ValueError, "data package lacks value(s) for ['t']", r.pack, {"q": (0.0,) * 6})
+    _exact(ValueError, "data package needs 2 values, got 1", r.pack, [(0.0,) * 6])
+    _exact(ValueError, "data package needs 2 values, got 3", r.pack, [(0.0,) * 6, 1.0, 2.0])
+    _exact(ValueError, "q (VECTOR6D) needs 6 items, got 7", r.pack, [(0.0,) * 7, 1.0])
+    assert r.pack({"t": 2.0, "q": (1.0,) * 6, "extra": 3}) == r.pack([(1.0,) * 6, 2.0])  # by name, extras ignored
+    _exact(codec.MalformedPacket, "'U' for recipe 4: payload must be 57 bytes, got 56", r.unpack, b"\x04" + b"\0" * 55)
+    _exact(codec.MalformedPacket, "'U': recipe id 5 where 4 was expected", r.unpack, b"\x05" + b"\0" * 56)
+    v1 = Recipe(7, ("t", "q"), ("DOUBLE", "VECTOR3D"), with_id=False)
+    assert v1.size == 32 and v1.unpack(struct.pack(">4d", 1.5, 1, 2, 3)) == {"t": 1.5, "q": (1.0, 2.0, 3.0)}
+
+
+def test_setup_messages_golden_and_errors():
+    b = codec.pack_setup_outputs_request(["a", "b"], 500)
+    assert b == b"\x00\x0eO" + bytes.fromhex("407f400000000000") + b"a,b"
+    assert codec.unpack_setup_outputs_request(b[3:]) == (500.0, ["a", "b"])
+    assert codec.unpack_setup_outputs_request(bytes.fromhex("407f400000000000")) == (500.0, [])
+    _exact(codec.MalformedPacket, "'O' (v2): payload of 7 bytes lacks the 8-byte frequency",
+           codec.unpack_setup_outputs_request, b"\0" * 7)
+    assert codec.unpack_setup_outputs_request(b"x,y", protocol=codec.PROTOCOL_V1) == (None, ["x", "y"])
+    reply = codec.pack_setup_reply(PacketType.SETUP_INPUTS, 200, ["INT32", "UINT8"])
+    assert reply == b"\x00\x0fI\xc8INT32,UINT8"
+    assert codec.unpack_setup_reply(reply[3:]) == (200, ["INT32", "UINT8"])
+    _exact(codec.MalformedPacket, "setup reply: empty payload, expected a recipe id", codec.unpack_setup_reply, b"")
+    assert codec.unpack_setup_reply(b"", with_id=False) == (None, [])
+    assert codec.pack_setup_inputs_request(["x", "y"]) == b"\x00\x06Ix,y"
+    assert codec.unpack_setup_inputs_request(b"x,y") == ["x", "y"]
+
+
+def test_recipe_from_reply_every_outcome():
+    r = codec.recipe_from_reply(["a", "b"], 200, ["DOUBLE", "UINT8"], "outputs")
+    assert (r.recipe_id, r.names, r.types, r.with_id) == (200, ("a", "b"), ("DOUBLE", "UINT8"), True)
+    v1 = codec.recipe_from_reply(["a"], None, ["DOUBLE"], "outputs")
+    assert (v1.recipe_id, v1.with_id) == (0, False)
+    zero = codec.recipe_from_reply(["a"], 0, ["DOUBLE"], "outputs")  # id 0 with types is a recipe
+    assert zero.recipe_id == 0 and zero.with_id
+    _exact(codec.RecipeError, "inputs refused by the controller (recipe id 0, no types)", codec.recipe_from_reply,
+           ["a"], 0, [], "inputs")
+    _exact(codec.RecipeError, "inputs: asked for 2 fields, the reply typed 1: ['DOUBLE']", codec.recipe_from_reply,
+           ["a", "b"], 1, ["DOUBLE"], "inputs")
+    _exact(codec.RecipeError, "inputs: asked for 1 fields, the reply typed 0: []", codec.recipe_from_reply,
+           ["a"], None, [], "inputs")
+    e = _exact(codec.RecipeError, "outputs refused (NOT_FOUND: a, c)", codec.recipe_from_reply, ["a", "b", "c"], 1,
+               ["NOT_FOUND", "DOUBLE", "NOT_FOUND"], "outputs")
+    assert e.not_found == ("a", "c") and e.in_use == ()
+    e = _exact(codec.RecipeError, "inputs refused (IN_USE: b)", codec.recipe_from_reply, ["a", "b"], 1,
+               ["DOUBLE", "IN_USE"], "inputs")
+    assert e.not_found == () and e.in_use == ("b",)
+    e = _exact(codec.RecipeError, "inputs refused (NOT_FOUND: a; IN_USE: b)", codec.recipe_from_reply, ["a", "b"], 1,
+               ["NOT_FOUND", "IN_USE"], "inputs")
+    assert e.not_found == ("a",) and e.in_use == ("b",)
+
+
+def test_types_table_is_the_rtde_guides():
+    assert codec.TYPES == {"BOOL": ("?", 1), "UINT8": ("B", 1), "UINT32": ("I", 1), "UINT64": ("Q", 1),
+                           "INT32": ("i", 1), "DOUBLE": ("d", 1), "VECTOR3D": ("d", 3), "VECTOR6D": ("d", 6),
+                           "VECTOR6INT32": ("i", 6), "VECTOR6UINT32": ("I", 6)}
+    r = Recipe(1, ("b",), ("BOOL",))
+    assert r.pack([True]) == b"\x00\x05U\x01\x01" and r.pack([False]) == b"\x00\x05U\x01\x00"
+    assert r.unpack(b"\x01\x01") == {"b": True}
