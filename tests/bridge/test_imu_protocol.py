@@ -536,3 +536,381 @@ def test_drift_clock_window_step_restart_and_bad_input():
         P.DriftClockEstimator(window=0)
     with pytest.raises(ValueError, match="max_drift"):
         P.DriftClockEstimator(max_drift=-1e-3)
+
+
+# ---- pinned by mutation testing (issue 15): each limit on both sides, the counters, host stamps, events ------
+def _exact(exc, msg, fn, *args, **kw):
+    with pytest.raises(exc) as e:
+        fn(*args, **kw)
+    assert str(e.value) == msg
+    return e.value
+
+
+GOOD = dict(seq=1, t_device=0.0, t_host=0.0, quat=(1.0, 0.0, 0.0, 0.0), gyro=(0.0,) * 3, accel=(0.0,) * 3, calib=0)
+
+
+def test_fixed_zero_decimals_and_errors():
+    assert P.fixed(0.5, 0) == "1" and P.fixed(-0.5, 0) == "-1" and P.fixed(0.49, 0) == "0"
+    assert P.fixed(-0.49, 0) == "0" and P.fixed(12.5, 0) == "13"
+    assert P.fixed(0.005, 2) == "0.01" and P.fixed(-0.004999, 2) == "0.00" and P.fixed(-0.0051, 2) == "-0.01"
+    assert P.fixed(-3.0, 1) == "-3.0"
+    for bad in (float("inf"), -float("inf"), float("nan")):
+        _exact(ValueError, f"cannot format non-finite value {bad!r}", P.fixed, bad, 2)
+
+
+def test_checksum_values():
+    assert P.checksum(b"") == 0 and P.checksum(b"A") == 0x41 and P.checksum(b"AB") == 0x03
+    assert P.checksum(bytes([0xFF, 0x0F])) == 0xF0
+
+
+def test_format_limits_both_sides_and_messages():
+    s = ImuSample(**{**GOOD, "seq": 65535, "calib": 255})
+    assert P.decode_line(P.format_line(s, t_us=2**32 - 1)) == P.ImuRecord(65535, 2**32 - 1, (1.0, 0.0, 0.0, 0.0),
+                                                                          (0.0,) * 3, (0.0,) * 3, 255)
+    assert P.decode_line(P.format_line(ImuSample(**{**GOOD, "seq": 0}), t_us=0)).t_us == 0
+    assert P.decode_line(P.format_line(ImuSample(**{**GOOD, "t_device": 2.5e-6}))).t_us == 2  # rounded
+    for seq in (-1, 65536):
+        _exact(ValueError, f"seq must be in 0..65535, got {seq}", P.format_line, ImuSample(**{**GOOD, "seq": seq}))
+    for t in (-1, 2**32):
+        _exact(ValueError, f"t_us must be in 0..4294967295, got {t}", P.format_line, ImuSample(**GOOD), t_us=t)
+    for c in (-1, 256):
+        _exact(ValueError, f"calib must be in 0..255, got {c}", P.format_line, ImuSample(**{**GOOD, "calib": c}))
+    for kw in ({"quat": (1.0, 0.0, 0.0)}, {"gyro": (0.0,) * 4}, {"accel": (0.0,) * 2}):
+        _exact(ValueError, "quat needs 4 numbers, gyro and accel 3 each", P.format_line, ImuSample(**{**GOOD, **kw}))
+    # the full scales themselves (within half an LSB) are written; past them refused
+    for sign in (1.0, -1.0):
+        P.format_line(ImuSample(**{**GOOD, "gyro": (0.0, sign * (P.GYRO_MAX + 0.49 * P.GYRO_LSB), 0.0)}))
+        P.format_line(ImuSample(**{**GOOD, "accel": (sign * (P.ACCEL_MAX + 0.49 * P.ACCEL_LSB), 0.0, 0.0)}))
+        g = sign * (P.GYRO_MAX + 0.51 * P.GYRO_LSB)
+        _exact(ValueError, f"gyro component {g!r} rad/s beyond the BNO055's 2000 deg/s", P.format_line,
+               ImuSample(**{**GOOD, "gyro": (0.0, 0.0, g)}))
+        a = sign * (P.ACCEL_MAX + 0.51 * P.ACCEL_LSB)
+        _exact(ValueError, f"accel component {a!r} m/s^2 beyond 16 g", P.format_line,
+               ImuSample(**{**GOOD, "accel": (0.0, a, 0.0)}))
+    _exact(ValueError, "gyro component nan rad/s beyond the BNO055's 2000 deg/s", P.format_line,
+           ImuSample(**{**GOOD, "gyro": (float("nan"), 0.0, 0.0)}))
+
+
+def _body(seq="12", t_us="345678", quat=("1.00000", "0.00000", "0.00000", "0.00000"), gyro=("0.010", "-0.020", "0.030"),
+          accel=("0.10", "0.20", "9.81"), cal="255", header="RWIMU"):
+    return ",".join([header, seq, t_us, *quat, *gyro, *accel, cal])
+
+
+def _padded_line(length: int) -> bytes:
+    """A valid line of exactly `length` bytes before CR LF: decimals padded with trailing zeros."""
+    fields = ["RWIMU", "0000000012", "0000345678", "1.0", "-0.0", "-0.0", "-0.0", "-0.0", "-0.0", "-0.0", "-0.0",
+              "-0.0", "9.0", "0000000255"]
+    for i in range(3, 13):
+        while len(line_with(",".join(fields))) - 2 < length and len(fields[i].split(".")[1]) < 9:
+            fields[i] += "0"
+    line = line_with(",".join(fields))
+    assert len(line) - 2 == length
+    return line
+
+
+def test_line_length_limit_both_sides():
+    assert P.MAX_LINE == 160
+    assert P.decode_line(_padded_line(160)).accel == (0.0, 0.0, 9.0)
+    assert P.parse_line(_padded_line(160)).calib == 255
+    _exact(P.FramingError, "line of 161 bytes is longer than 160", P.decode_line, _padded_line(161))
+    f = P.Framer()
+    assert len(f.feed(_padded_line(160) + _padded_line(161))) == 1 and f.stats.bad_framing == 1
+
+
+def test_decode_messages_exact():
+    good = line_with(GOOD_BODY)
+    _exact(P.FramingError, "line does not start with '$'", P.decode_line, good[1:])
+    _exact(P.FramingError, "line does not end with '*HH'", P.decode_line, good[:-5])
+    _exact(P.FramingError, "line does not end with '*HH'", P.decode_line, good[:-2] + b"0")
+    _exact(P.FramingError, "line does not end with '*HH'", P.decode_line, good.replace(b"*", b"#"))
+    _exact(P.FramingError, "checksum b'G0' is not two hex digits", P.decode_line, good[:-4] + b"G0")
+    _exact(P.FramingError, "non-printable or non-ASCII byte in the line", P.decode_line,
+           line_with(GOOD_BODY.replace("RWIMU", "RWIM\x7f")))
+    _exact(P.FramingError, "non-printable or non-ASCII byte in the line", P.decode_line,
+           line_with(GOOD_BODY.replace("RWIMU", "RWIM\x1f")))
+    # the printable range's ends pass framing (and fail later, on the field)
+    for ch in (" ", "~"):
+        with pytest.raises(P.FieldFormatError):
+            P.decode_line(line_with(GOOD_BODY.replace("RWIMU", "RWIM" + ch)))
+    want = xor(GOOD_BODY.encode())
+    wrong = (want + 1) % 256
+    _exact(P.ChecksumError, f"checksum {want:02X} computed, {wrong:02X} sent", P.decode_line,
+           good[:-4] + b"%02X" % wrong)
+    _exact(P.FieldCountError, "13 fields, expected 14", P.decode_line, line_with(GOOD_BODY.replace(",255", "")))
+    _exact(P.FieldFormatError, "header b'GPGGA', expected b'RWIMU'", P.decode_line,
+           line_with(GOOD_BODY.replace("RWIMU", "GPGGA")))
+    _exact(P.FieldFormatError, "gy: b'x' is not a plain decimal number", P.decode_line,
+           line_with(_body(gyro=("0.0", "x", "0.0"))))
+    _exact(P.FieldFormatError, "t_us: b'1.5' is not an unsigned decimal integer", P.decode_line,
+           line_with(_body(t_us="1.5")))
+    _exact(P.FieldFormatError, "qz: b'1234567.0' is not a plain decimal number", P.decode_line,
+           line_with(_body(quat=("1.0", "0.0", "0.0", "1234567.0"))))
+    _exact(P.RangeError, "seq = 65536 outside 0..65535", P.decode_line, line_with(_body(seq="65536")))
+    _exact(P.RangeError, "t_us = 4294967296 outside 0..4294967295", P.decode_line, line_with(_body(t_us="4294967296")))
+    _exact(P.RangeError, "cal = 256 outside 0..255", P.decode_line, line_with(_body(cal="256")))
+    _exact(P.RangeError, "quaternion norm 0.90000 is not 1 (tolerance 0.01)", P.decode_line,
+           line_with(_body(quat=("0.9", "0.0", "0.0", "0.0"))))
+    _exact(P.RangeError, "gz = -34.908 rad/s beyond the BNO055's 2000 deg/s", P.decode_line,
+           line_with(_body(gyro=("0.0", "0.0", "-34.908"))))
+    _exact(P.RangeError, "ax = -156.92 m/s^2 beyond 16 g", P.decode_line,
+           line_with(_body(accel=("-156.92", "0.0", "0.0"))))
+    # a '*' inside the body: the last one frames the checksum
+    with pytest.raises(P.FramingError, match="non-printable|end with"):
+        P.decode_line(b"$" + GOOD_BODY.encode() + b"*4*" + b"\r\n")
+
+
+def test_decode_range_edges_both_sides():
+    rec = P.decode_line(line_with(_body(gyro=("34.907", "-34.907", "0.0"), accel=("156.91", "-156.91", "0.0"),
+                                        seq="65535", t_us="4294967295", cal="0")))
+    assert rec.gyro == (34.907, -34.907, 0.0) and rec.accel == (156.91, -156.91, 0.0)
+    assert (rec.seq, rec.t_us, rec.calib) == (65535, 4294967295, 0)
+    for g in (("34.908", "0.0", "0.0"), ("0.0", "-34.908", "0.0")):
+        with pytest.raises(P.RangeError):
+            P.decode_line(line_with(_body(gyro=g)))
+    for a in (("0.0", "0.0", "156.92"), ("0.0", "-156.92", "0.0")):
+        with pytest.raises(P.RangeError):
+            P.decode_line(line_with(_body(accel=a)))
+
+
+@pytest.mark.parametrize("qw, ok", [("1.0099", True), ("1.0101", False), ("0.9901", True), ("0.9899", False)])
+def test_quaternion_norm_tolerance_both_sides(qw, ok):
+    line = line_with(_body(quat=(qw, "0.0", "0.0", "0.0")))
+    if ok:
+        assert P.decode_line(line).quat[0] == float(qw)
+    else:
+        with pytest.raises(P.RangeError):
+            P.decode_line(line)
+
+
+def test_quaternion_norm_tolerance_is_passed_through():
+    line = line_with(_body(quat=("0.95", "0.0", "0.0", "0.0")))
+    with pytest.raises(P.RangeError):
+        P.parse_line(line)
+    assert P.decode_line(line, quat_norm_tol=0.06).quat[0] == 0.95
+    assert P.parse_line(line, 2.0, quat_norm_tol=0.06).t_host == 2.0
+    f = P.Framer(quat_norm_tol=0.06)
+    assert f.quat_norm_tol == 0.06 and len(f.feed(line)) == 1
+    assert P.Framer().feed(line) == []
+
+
+def test_parse_line_stamps():
+    s = P.parse_line(line_with(_body(t_us="4294967295")), t_host=7.5)
+    assert s.t_host == 7.5 and s.t_device == 4294.967295 and s.seq == 12 and s.calib == 255
+    assert s.quat == (1.0, 0.0, 0.0, 0.0) and s.gyro == (0.01, -0.02, 0.03) and s.accel == (0.1, 0.2, 9.81)
+    assert P.parse_line(line_with(GOOD_BODY)).t_host == 0.0
+
+
+def test_framer_counters_host_stamps_and_last_error():
+    a, b = make_lines(2)
+    f = P.Framer()
+    stream = (b"# comment one\r\n\r\n \r\n" + a + b"junk\r\n" + line_with(GOOD_BODY)[:-4] + b"00\r\n"
+              + line_with(GOOD_BODY.replace(",255", "")) + line_with(GOOD_BODY.replace("RWIMU", "GPGGA"))
+              + line_with(_body(cal="256")) + b)
+    out = f.feed(stream, t_host=12.5)
+    assert [s.t_host for s in out] == [12.5, 12.5] and [s.seq for s in out] == [0, 1]
+    st_ = f.stats
+    assert (st_.bytes, st_.lines, st_.samples, st_.comments) == (len(stream), 8, 2, 1)
+    assert (st_.bad_framing, st_.bad_checksum, st_.bad_field_count, st_.bad_format, st_.bad_range) == (1, 1, 1, 1, 1)
+    assert st_.bad == 5 and st_.overflows == 0 and f.buffered == 0
+    assert isinstance(f.last_error, P.RangeError) and str(f.last_error) == "cal = 256 outside 0..255"
+    assert P.FramerStats(bad_framing=1, bad_checksum=2, bad_field_count=4, bad_format=8, bad_range=16).bad == 31
+    assert f.feed(b"") == [] and f.stats.bytes == len(stream)
+
+
+def test_framer_fragment_before_dollar_counts_two_lines():
+    (a,) = make_lines(1)
+    f = P.Framer()
+    out = f.feed(b"xyz" + a)
+    assert len(out) == 1 and f.stats.lines == 2 and f.stats.bad_framing == 1
+    assert str(f.last_error) == "bytes before '$' (truncated or garbled line)"
+    g = P.Framer()
+    g.feed(b"no dollar here\n")
+    assert str(g.last_error) == "no '$' in the line" and g.stats.lines == 1
+    h = P.Framer()  # a '#' line with a '$' is a fragment followed by a sample
+    assert len(h.feed(b"# note" + a)) == 1 and h.stats.comments == 0 and h.stats.bad_framing == 1
+
+
+def test_framer_comments_kept_and_feed_events_in_order():
+    a, b = make_lines(2)
+    f = P.Framer(keep_comments=2)
+    ev = f.feed_events(b"# one\r\n" + a + b"# two\n# three\r\n" + b)
+    assert [e if isinstance(e, bytes) else e.seq for e in ev] == [b"# one", 0, b"# two", b"# three", 1]
+    assert list(f.comments) == [b"# two", b"# three"] and f.stats.comments == 3
+    assert f.feed(b"# four\r\n" + a) != [] and all(isinstance(s, ImuSample) for s in f.feed(b"# five\r\n" + b))
+    assert f.feed_events(b"# six\r\n") == [b"# six"]
+    # an exception inside feed_events does not leave events on for the next feed
+    g = P.Framer()
+    with pytest.raises(TypeError):
+        g.feed_events(12345)
+    assert g.feed(b"# c\r\n" + a) != [] and len(g.feed(b"# d\r\n")) == 0
+
+
+def test_framer_reset_restarts_the_clock_and_keeps_counters():
+    a, b = make_lines(2, t0=5_000_000)
+    f = P.Framer()
+    assert f.feed(a)[0].t_device == 5.0
+    f.feed(b[:20])
+    assert f.buffered == 20
+    f.reset()
+    assert f.buffered == 0 and f.stats.samples == 1
+    # after a reset a smaller t_us is a fresh start, not a restart counted by the unwrapper
+    (c,) = make_lines(1, t0=1_000_000)
+    assert f.feed(c)[0].t_device == 1.0 and f.unwrapper.restarts == 0
+    f.feed(a)
+    assert f.feed(c)[0].t_device == 1.0 and f.unwrapper.restarts == 1  # without a reset it is a restart
+
+
+def test_framer_max_line_bound():
+    assert P.Framer(max_line=16).max_line == 16
+    _exact(ValueError, "max_line must be at least 16 bytes, got 15", P.Framer, max_line=15)
+
+
+def test_framer_over_long_line_edges():
+    (a,) = make_lines(1)
+    n = P.MAX_LINE
+    f = P.Framer()
+    f.feed(b"x" * (n + 1) + b"\n")  # n + 1 bytes: one over MAX_LINE, not yet "over-long" (a CR may be in it)
+    assert f.stats.overflows == 0 and f.stats.bad_framing == 1 and str(f.last_error) == "no '$' in the line"
+    f.feed(b"x" * (n + 2) + b"\n")
+    assert f.stats.overflows == 1 and f.stats.bad_framing == 2 and str(f.last_error) == "over-long line"
+    assert f.stats.lines == 2
+    out = f.feed(b"y" * (n + 5) + a)  # an over-long line whose tail is a good line
+    assert len(out) == 1 and f.stats.overflows == 2 and f.stats.samples == 1
+    g = P.Framer()
+    assert g.feed(b"$" + b"z" * (n + 3) + b"\n") == [] and g.stats.overflows == 1 and g.stats.samples == 0
+
+
+def test_framer_buffer_bound_keeps_the_last_dollar():
+    (a,) = make_lines(1)
+    n = P.MAX_LINE
+    f = P.Framer()
+    f.feed(b"x" * (n + 1))
+    assert f.buffered == n + 1 and f.stats.overflows == 0  # at the bound: kept
+    f.feed(b"x")
+    assert f.buffered == 0 and f.stats.overflows == 1 and f.stats.lines == 1
+    assert str(f.last_error) == "no newline within the buffer bound"
+    g = P.Framer()
+    g.feed(b"x" * 150 + a[:30])  # the start of a good line beyond the garbage: kept from its '$'
+    assert g.buffered == 30 and g.stats.overflows == 1
+    assert len(g.feed(a[30:])) == 1
+    h = P.Framer()
+    h.feed(b"$" + b"x" * (n + 1))  # a '$' at the very start: no progress possible, dropped
+    assert h.buffered == 0
+    k = P.Framer()
+    k.feed(b"x" * 10 + b"$" + b"x" * n)  # the last '$' too far back to be a line: dropped
+    assert k.buffered == 0
+
+
+def test_record_to_sample():
+    r = P.ImuRecord(3, 10, (1.0, 0.0, 0.0, 0.0), (0.1, 0.2, 0.3), (1.0, 2.0, 3.0), 7)
+    s = r.to_sample(t_device=4.0, t_host=5.0)
+    assert s == ImuSample(seq=3, t_device=4.0, t_host=5.0, quat=(1.0, 0.0, 0.0, 0.0), gyro=(0.1, 0.2, 0.3),
+                          accel=(1.0, 2.0, 3.0), calib=7)
+
+
+# ---- the clock models (bridge.imu_clock) at their edges ---------------------------------------------------------
+def test_micros_unwrapper_half_range_edge_and_reset():
+    u = P.MicrosUnwrapper()
+    u.update(0)
+    assert u.update(2**31 - 1) == 2**31 - 1 and u.restarts == 0  # just under half the range: elapsed time
+    assert u.update(2**32 - 1) == 2**32 - 1  # another 2^31 us: half the range exactly is a restart ...
+    u2 = P.MicrosUnwrapper()
+    u2.update(100)
+    assert u2.update(100 + 2**31) == 100 + 2**31 and u2.restarts == 1
+    assert u2.update(100 + 2**31) == 100 + 2**31 and u2.restarts == 1  # ... a zero step is not
+    u3 = P.MicrosUnwrapper()
+    u3.update(2**32 - 1)
+    assert u3.update(0) == 2**32 and u3.wraps == 1
+    assert u3.update(7) == 2**32 + 7 and u3.wraps == 1
+    u3.reset()
+    assert u3.update(9) == 9 and (u3.wraps, u3.restarts) == (1, 0)
+
+
+def test_sequence_tracker_edges():
+    t = P.SequenceTracker(max_gap=10)
+    assert t.update(100) == 0
+    assert t.update(111) == 10 and t.dropped == 10  # a gap of exactly max_gap is losses
+    assert t.update(123) == 0 and t.restarts == 1 and t.dropped == 10  # one more is a restart
+    assert t.update(123) == 0 and t.duplicates == 1
+    assert t.update(124) == 0 and t.dropped == 10
+    assert t.update(65535) == 0 and t.restarts == 2
+    assert t.update(3) == 3 and t.dropped == 13  # across the wrap: 0, 1, 2 missing
+    assert P.SequenceTracker().max_gap == 32768
+
+
+def test_clock_offset_window_edge_and_errors():
+    est = P.ClockOffsetEstimator(window=1.0)
+    assert est.offset is None and est.window == 1.0
+    _exact(ValueError, "no clock offset yet: feed samples first", est.to_host, 0.0)
+    assert est.update(0.0, 10.0) == 10.0
+    assert est.update(0.5, 10.6) == 10.0
+    assert est.update(1.0, 11.2) == 10.0  # the point at exactly window age is still in
+    assert est.update(1.25, 11.5) == 10.1  # now it is out; the next minimum takes over
+    assert est.offset == pytest.approx(10.1) and est.to_host(2.0) == pytest.approx(12.1)
+    est.reset()
+    assert est.offset is None
+    for bad in (0.0, -1.0, float("inf"), float("nan")):
+        _exact(ValueError, f"window must be a positive number of seconds, got {bad!r}", P.ClockOffsetEstimator, bad)
+
+
+def test_drift_clock_config_and_errors_exact():
+    for bad in (0.0, -2.0, float("inf"), float("nan"), "10"):
+        _exact(ValueError, f"window must be a positive number of seconds, got {bad!r}", P.DriftClockEstimator,
+               window=bad)
+    for bad in (-1e-9, 1.0, float("nan"), float("inf"), None):
+        _exact(ValueError, f"max_drift must be a relative rate in [0, 1), got {bad!r}", P.DriftClockEstimator,
+               max_drift=bad)
+    e = P.DriftClockEstimator(window=3, max_drift=0)
+    assert e.window == 3.0 and isinstance(e.window, float) and e.max_drift == 0.0
+    assert P.DriftClockEstimator().window == 10.0 and P.DriftClockEstimator().max_drift == 0.01
+    assert e.span == 0.0 and e.n == 0 and e.drift_ppm is None and not e.ready
+    _exact(ValueError, "no clock estimate yet: feed samples first", e.offset_at, 0.0)
+    for td, th in ((float("inf"), 1.0), (1.0, float("nan"))):
+        _exact(ValueError, f"t_device and t_host must be finite, got {td!r}, {th!r}", e.update, td, th)
+    e.update(1.0, 2.0)
+    _exact(ValueError, "t_device must be finite, got nan", e.device_to_host, float("nan"))
+    assert e.to_host(5.0) == e.device_to_host(5.0) == 6.0
+    assert e.ready and e.n == 1 and e.drift == 0.0
+
+
+def test_drift_clock_slope_capped_both_signs():
+    for sign in (1.0, -1.0):
+        e = P.DriftClockEstimator(window=100.0, max_drift=0.001)
+        for k in range(11):
+            e.update(float(k), k + 5.0 + sign * 0.01 * k)  # 1 % drift, cap 0.1 %
+        assert e.drift == sign * 0.001 and e.drift_ppm == pytest.approx(sign * 1000.0)
+        # the capped line still lies under every point, touching the lowest one (t = 0 or 10)
+        assert min(k + 5.0 + sign * 0.01 * k - k - e.offset_at(k) for k in range(11)) == pytest.approx(0, abs=1e-12)
+        e2 = P.DriftClockEstimator(window=100.0, max_drift=0.02)
+        for k in range(11):
+            e2.update(float(k), k + 5.0 + sign * 0.01 * k)
+        assert e2.drift == pytest.approx(sign * 0.01, abs=1e-12)  # below the cap: the true slope
+
+
+def test_drift_clock_same_device_time_keeps_the_lower_point():
+    e = P.DriftClockEstimator(window=100.0)
+    e.update(0.0, 1.0)
+    e.update(1.0, 2.5)
+    e.update(1.0, 2.2)  # the same device time later, lower: replaces the hull's vertex
+    e.update(1.0, 2.4)  # higher: ignored by the hull
+    e.update(2.0, 3.0)
+    assert e.offset_at(1.0) == pytest.approx(1.0) and e.drift == pytest.approx(0.0, abs=1e-12)
+    assert e.n == 5
+    f = P.DriftClockEstimator(window=100.0)
+    for td, th in ((0.0, 1.0), (1.0, 2.0 + 0.004), (1.0, 2.0 + 0.001), (2.0, 3.0 + 0.002)):
+        f.update(td, th)
+    # the lower point at t = 1 is the hull's middle vertex: the fitted line passes through it
+    assert f.offset_at(1.0) == pytest.approx(1.001, abs=1e-12)
+
+
+def test_drift_clock_window_cut_edges():
+    e = P.DriftClockEstimator(window=1.0)
+    for k in range(12):  # 0.0 .. 1.1: the oldest point is exactly 10 % past the window: no cut yet
+        e.update(0.1 * k if k < 11 else 1.1, 0.0)
+    assert e.rebuilds == 0 and e.n == 12
+    e.update(1.2, 0.0)  # now past: cut to the last window (points at 0.2 .. 1.2)
+    assert e.rebuilds == 1 and e.n == 11 and e.span == pytest.approx(1.0)
+    e.update(0.5, 0.0)  # backwards: a restart
+    assert e.resets == 1 and e.n == 1 and e.rebuilds == 1
+    e.update(0.5, 0.0)  # the same time again is not backwards
+    assert e.resets == 1 and e.n == 2
