@@ -175,3 +175,164 @@ def test_turn_figures_say_what_they_are(planner):
     assert turning.first_pair_direction == pytest.approx(math.pi / 2 + jog_angle, abs=1e-12)
     assert math.degrees(turning.first_pair_direction) == pytest.approx(106.19, abs=0.005)  # the issue's 106 deg
     assert math.degrees(turning.final_heading) == pytest.approx(90 + 20 * 2)
+
+
+# ---- pinned by mutation testing (issue 15): goals in every quadrant, turns of both signs, every field -------------
+ROCK = math.radians(14)
+
+
+@pytest.mark.parametrize("goal", [(0.5, 0.3), (-0.4, 0.45), (-0.35, -0.5), (0.6, -0.2), (0.7, 0.0), (0.0, -0.6)])
+def test_plan_to_goal_heads_for_the_goal_in_every_quadrant(planner, goal):
+    start = np.array([0.1, -0.05])
+    gp = planner.plan_to_goal(ab=1.35, hee=1.26, rock=ROCK, start=start, goal=goal, base_xy=(0.0, 0.0), reach=2.0)
+    want = math.atan2(goal[1] - start[1], goal[0] - start[0])
+    plan = gp.plan
+    assert plan.spec.heading == pytest.approx(want, abs=1e-15)
+    assert plan.first_pair_direction == pytest.approx(want, abs=1e-12)  # straight: each pair along the heading
+    np.testing.assert_allclose(plan.waypoints[0, :2], start, atol=0)
+    assert len(plan.steps) % 2 == 0
+    pair = np.linalg.norm(plan.waypoints[2, :2] - plan.waypoints[0, :2])
+    # the even step count that comes closest: the miss is at most half a pair, and it is the real distance
+    assert gp.miss <= pair / 2 + 1e-12
+    assert gp.miss == pytest.approx(float(np.linalg.norm(plan.waypoints[-1, :2] - np.asarray(goal))), abs=1e-15)
+    np.testing.assert_array_equal(gp.goal, np.asarray(goal, dtype=float))
+    assert gp.fits and gp.steps_fit == len(plan.steps)
+
+
+def test_plan_to_goal_step_count_is_the_nearest_even_count(planner):
+    probe = planner.plan(GaitSpec(ab=1.35, hee=1.26, rock=ROCK, steps=2, heading=0.0))
+    pair = float(np.linalg.norm(probe.waypoints[2, :2] - probe.waypoints[0, :2]))
+    for k, frac in ((3, 0.4), (3, 0.6), (1, 0.2)):
+        goal = ((k + frac) * pair, 0.0)
+        gp = planner.plan_to_goal(ab=1.35, hee=1.26, rock=ROCK, start=(0, 0), goal=goal, base_xy=(0, 0), reach=5.0)
+        assert len(gp.plan.steps) == 2 * (k + (1 if frac > 0.5 else 0))
+    # a goal closer than half a pair (or at the start) still plans one pair, heading +y when there is no direction
+    near = planner.plan_to_goal(ab=1.35, hee=1.26, rock=ROCK, start=(0, 0), goal=(0.1 * pair, 0.0), base_xy=(0, 0),
+                                reach=5.0)
+    assert len(near.plan.steps) == 2 and near.plan.spec.heading == 0.0
+    same = planner.plan_to_goal(ab=1.35, hee=1.26, rock=ROCK, start=(0.2, 0.1), goal=(0.2, 0.1), base_xy=(0, 0),
+                                reach=5.0)
+    assert len(same.plan.steps) == 2 and same.plan.spec.heading == math.pi / 2
+
+
+def test_plan_to_goal_passes_the_turn_and_tolerance(planner):
+    gp = planner.plan_to_goal(ab=1.35, hee=1.26, rock=ROCK, start=(0, 0), goal=(0.0, 0.6), base_xy=(0, 0), reach=2.0,
+                              turn_per_pair=0.05, tol=1e-9)
+    assert gp.plan.spec.turn_per_pair == 0.05 and gp.plan.tol == 1e-9
+    assert gp.plan.final_heading == pytest.approx(math.pi / 2 + len(gp.plan.steps) // 2 * 0.05)
+
+
+def test_plan_to_goal_workspace_edges_and_messages(planner):
+    kw = dict(ab=1.35, hee=1.26, rock=ROCK)
+    for reach in (0.0, -1.0, float("inf"), float("nan")):
+        with pytest.raises(ValueError, match=r"^reach must be a positive radius, got "):
+            planner.plan_to_goal(**kw, start=(0, 0), goal=(0, 0.5), base_xy=(0, 0), reach=reach)
+    with pytest.raises(ValueError) as e:
+        planner.plan_to_goal(**kw, start=(0.0, 2.0), goal=(0, 0.5), base_xy=(0, 0.5), reach=1.0)
+    assert str(e.value) == ("start [0.0, 2.0] is outside the workspace: 1.500 m from the robot base, reach 1.000 m")
+    with pytest.raises(ValueError) as e:
+        planner.plan_to_goal(**kw, start=(0, 0), goal=(3.0, 4.0), base_xy=(0, 0), reach=2.5)
+    assert str(e.value) == "goal [3.0, 4.0] is outside the workspace: 5.000 m from the robot base, reach 2.500 m"
+    # a goal exactly on the reach circle is inside
+    planner.plan_to_goal(**kw, start=(0, 0), goal=(0.0, 0.5), base_xy=(0, 0), reach=0.5)
+    tight = planner.plan_to_goal(**kw, start=(0, 0), goal=(0.0, 0.6), base_xy=(0.3, 0.3), reach=0.45)
+    d = np.linalg.norm(tight.plan.waypoints[:, :2] - np.array([0.3, 0.3]), axis=1)
+    first_out = int(np.nonzero(d > 0.45)[0][0])
+    assert tight.steps_fit == first_out - 1 and not tight.fits
+    from twin.model.planner import GoalPlan
+    p = tight.plan
+    assert GoalPlan(p, tight.goal, len(p.steps), 0.0).fits and not GoalPlan(p, tight.goal, len(p.steps) - 1, 0.0).fits
+
+
+@pytest.mark.parametrize("turn", [math.radians(7), -math.radians(7)])
+@pytest.mark.parametrize("first_sense", [-1, 1])
+def test_turns_of_both_signs_keep_the_contact_and_the_lean(planner, turn, first_sense):
+    plan = planner.plan(GaitSpec(ab=1.35, hee=1.26, rock=ROCK, steps=7, heading=0.3, turn_per_pair=turn,
+                                 first_sense=first_sense, start=(0.2, -0.1)))
+    assert [s.sense for s in plan.steps] == [first_sense, -first_sense] * 3 + [first_sense]
+    for i, s in enumerate(plan.steps):
+        assert s.index == i and s.heading == pytest.approx(0.3 + (i // 2) * turn, abs=1e-15)
+        lean = s.apex[:2] - s.contact_start
+        assert math.atan2(lean[1], lean[0]) == pytest.approx(s.heading, abs=1e-12)
+        assert np.linalg.norm(lean) == pytest.approx(plan.rho_start, abs=1e-12)
+        np.testing.assert_array_equal(s.apex, plan.waypoints[i])
+        assert s.apex[2] == 1.26
+        # the sweep: signed by the sense, the same size every step
+        assert np.sign(s.sweep) == s.sense and abs(s.sweep) == pytest.approx(plan.sweep, abs=1e-12)
+        assert s.phi_end == -s.phi_start and abs(s.phi_start) == ROCK
+        if i + 1 < len(plan.steps):  # the contact G is the pivot of every relocation, turns included
+            np.testing.assert_allclose(s.contact_end, plan.steps[i + 1].contact_start, atol=1e-13)
+    # the turn: the pair after it is the pair before it rotated by the turn about the contact
+    w = plan.waypoints[:, :2]
+    d01, d23 = w[2] - w[0], w[4] - w[2]
+    ang = math.atan2(d23[1], d23[0]) - math.atan2(d01[1], d01[0])
+    assert ang == pytest.approx(turn, abs=1e-12)
+    assert plan.final_heading == pytest.approx(0.3 + 3 * turn)
+    assert plan.turn_jog == pytest.approx(2 * plan.rho_start * abs(math.sin(turn / 2)), abs=1e-15)
+
+
+def test_first_sense_mirrors_the_plan(planner):
+    a = planner.plan(GaitSpec(ab=1.35, hee=1.26, rock=ROCK, steps=4, heading=0.0, first_sense=-1))
+    b = planner.plan(GaitSpec(ab=1.35, hee=1.26, rock=ROCK, steps=4, heading=0.0, first_sense=1))
+    # heading along +x: the other first sense is the mirror image about the x axis
+    np.testing.assert_allclose(b.waypoints[:, :2] * [1, -1], a.waypoints[:, :2], atol=1e-13)
+    np.testing.assert_allclose(b.contact_trace() * [1, -1], a.contact_trace(), atol=1e-13)
+    assert [s.phi_start for s in a.steps] == [-s.phi_start for s in b.steps]
+    assert a.displacement == pytest.approx(b.displacement, abs=1e-14)
+
+
+def test_plan_fields_against_the_kinematics(planner):
+    kin = ConeKinematics(GEOM, 1.35)
+    plan = planner.plan(GaitSpec(ab=1.35, hee=1.26, rock=ROCK, steps=3, heading=1.1, start=(0.3, 0.4)),
+                        samples_per_step=17, tol=1e-10)
+    assert (plan.rho_inner, plan.rho_outer) == kin.annulus(1.26)
+    assert plan.tol == 1e-10 and plan.notes == ()
+    assert plan.heading_change_per_step == pytest.approx(kin.heading_change(ROCK, -ROCK, 1.26, tol=1e-10), abs=1e-12)
+    assert plan.contact_trace().shape == (3 * 17, 2) and plan.steps[0].contact.shape == (17, 2)
+    np.testing.assert_array_equal(plan.contact_trace()[17:34], plan.steps[1].contact)
+    for s in plan.steps:
+        # the object at release: its contact where the step's trace starts, its heading psi_start
+        cfg = kin.configuration(s.apex, s.psi_start, s.phi_start)
+        np.testing.assert_allclose(cfg.contact[:2], s.contact_start, atol=1e-12)
+        assert s.psi_start == pytest.approx(kin.psi_for_lean(s.phi_start, 1.26, s.heading), abs=1e-15)
+        assert s.contact_start is s.contact[0] or np.array_equal(s.contact_start, s.contact[0])
+        np.testing.assert_array_equal(s.contact_end, s.contact[-1])
+    np.testing.assert_array_equal(plan.waypoints[0], [0.3, 0.4, 1.26])
+    assert plan.displacement == pytest.approx(float(np.linalg.norm(plan.waypoints[-1, :2] - [0.3, 0.4])), abs=1e-15)
+    assert plan.step_forward == pytest.approx(plan.displacement / 3, abs=1e-15)
+
+
+def test_one_step_plan_and_spec_checks(planner):
+    one = planner.plan(GaitSpec(ab=1.35, hee=1.26, rock=ROCK, steps=1))
+    assert len(one.steps) == 1 and one.waypoints.shape == (2, 3) and math.isnan(one.first_pair_direction)
+    assert one.final_heading == math.pi / 2  # no completed pair, no turn
+    two = planner.plan(GaitSpec(ab=1.35, hee=1.26, rock=ROCK, steps=2, heading=0.0))
+    assert not math.isnan(two.first_pair_direction)
+    spec = GaitSpec(ab=1.35, hee=1.26, rock=ROCK, steps=1)
+    assert (spec.heading, spec.turn_per_pair, spec.start, spec.first_sense) == (math.pi / 2, 0.0, (0.0, 0.0), -1)
+    for bad in (0, -2, 2.0, "4"):
+        with pytest.raises(ValueError) as e:
+            GaitSpec(ab=1.35, hee=1.26, rock=ROCK, steps=bad)
+        assert str(e.value) == f"steps must be a positive whole number, got {bad!r}"
+    for bad in (0, 2, -2):
+        with pytest.raises(ValueError) as e:
+            GaitSpec(ab=1.35, hee=1.26, rock=ROCK, steps=2, first_sense=bad)
+        assert str(e.value) == "first_sense must be +1 or -1"
+    for name in ("heading", "turn_per_pair"):
+        for bad in (float("nan"), float("inf")):
+            with pytest.raises(ValueError) as e:
+                GaitSpec(ab=1.35, hee=1.26, rock=ROCK, steps=2, **{name: bad})
+            assert str(e.value) == f"{name} must be finite"
+
+
+def test_swing_and_offset_figures_by_hand(planner):
+    plan = planner.plan(GaitSpec(ab=1.35, hee=1.26, rock=ROCK, steps=6, heading=0.4, turn_per_pair=0.1))
+    w = plan.waypoints[:, :2]
+    worst = 0.0
+    for i in range(6):
+        first = (i // 2) * 2
+        h = plan.steps[first].heading
+        worst = max(worst, abs(float((w[i + 1] - w[first]) @ np.array([-math.sin(h), math.cos(h)]))))
+    assert worst > 0 and plan.sideways_swing == pytest.approx(worst, abs=1e-15)
+    side0 = np.array([-math.sin(0.4), math.cos(0.4)])
+    assert plan.offset_from_start_line == pytest.approx(float(np.max(np.abs((w - w[0]) @ side0))), abs=1e-15)
