@@ -4,7 +4,8 @@
 
 * NotRunning / ProtectiveStop  -- the robot is not RUNNING + NORMAL + PLAYING (nothing is sent);
 * SafetyViolation              -- NaN/inf, wrong length, joint limit (with margin), workspace (tool below the
-                                  floor plane or beyond the radius), per-period jump, TCP speed.
+                                  floor plane or beyond the radius), per-period jump, TCP speed, no finite
+                                  reference for the jump (neither the robot's target_q nor q).
 
 Policy (why reject, not clamp): a filter that quietly sends a different target than the one asked for moves the
 arm somewhere the planner did not intend; with an object caged in the tool, a per-joint clamp also bends the TCP
@@ -286,6 +287,10 @@ class SafetyFilter:
         ref = self.last if self.last is not None else np.asarray(state.target_q, dtype=float)
         if ref.shape != (6,) or not np.all(np.isfinite(ref)):
             ref = np.asarray(state.q, dtype=float)
+        if ref.shape != (6,) or not np.all(np.isfinite(ref)):
+            # without a reference the jump and TCP-speed checks would compare against NaN and pass everything
+            self._reject(f"jump: no finite reference position (the robot's target_q and q are not 6 finite "
+                         f"numbers: q = {np.ravel(ref).tolist()})")
         step = qa - ref
         lim = self.max_step
         ratio = float(np.max(np.abs(step) / lim))

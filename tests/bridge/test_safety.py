@@ -664,3 +664,71 @@ def test_address_arming_needs_exactly_true():
                                 "pass armed=True (command line: --armed) after checking the cell is clear")
     for bad in (None, 12, "   "):
         _raises_exactly(ValueError, f"host must be a non-empty address, got {bad!r}", check_address_armed, bad, True)
+
+
+def test_no_finite_reference_is_rejected_not_waved_through():
+    """With target_q unusable and q NaN, the jump and TCP-speed checks compared against NaN and passed anything."""
+    f = make()
+    far = np.array(Q0)
+    far[0] += 0.5  # 60 caps away from anything
+    bad = RobotState(0.0, (float("nan"),) * 6, (0.0,) * 6, (float("nan"),) * 6, (0.0,) * 6)
+    _raises_exactly(SafetyViolation, "jump: no finite reference position (the robot's target_q and q are not 6 finite "
+                    "numbers: q = [nan, nan, nan, nan, nan, nan])", f.filter, far, bad)
+    unknown = RobotState(0.0, (None,) * 6, (0.0,) * 6, (None,) * 6, (0.0,) * 6)  # a backend that knows nothing
+    with pytest.raises(SafetyViolation, match="^jump: no finite reference position"):
+        f.filter(far, unknown)
+    short = RobotState(0.0, (0.0,) * 5, (0.0,) * 6, (0.0,) * 5, (0.0,) * 6)
+    with pytest.raises(SafetyViolation, match="^jump: no finite reference position"):
+        f.filter(far, short)
+    assert f.rejected == 3 and f.last is None
+    # an unknown target_q (None) with a good q: measured from q
+    cap = 0.25 * QD_MAX[0] * PERIOD
+    small = np.array(Q0)
+    small[0] += 0.9 * cap
+    half = RobotState(0.0, tuple(Q0), (0.0,) * 6, (None,) * 6, (0.0,) * 6)
+    assert make().filter(small, half) == tuple(small)
+    with pytest.raises(SafetyViolation, match="^jump"):
+        make().filter(small + np.array([0.2 * cap, 0, 0, 0, 0, 0]), half)
+
+
+def test_limits_at_exactly_the_rounding_allowance():
+    """period 1 s and caps of 1 rad/s / 1 m/s: the allowance 1 + 1e-9 itself is accepted, exactly."""
+    ws = dict(workspace_radius=100.0, z_max=50.0, floor_z=-50.0)
+    f = SafetyFilter(SafetyConfig(**WIDE, **ws, speed_fraction=1.0, joint_speed_max=(1.0,) * 6,
+                                  tcp_speed_max=10.0), 1.0, fk=_fk_xyz)
+    q0 = np.zeros(6)
+    edge = np.array([0, 0, 0, 1.0 + 1e-9, 0, 0])
+    assert f.filter(edge, state(q0)) == tuple(edge)
+    g = SafetyFilter(SafetyConfig(**WIDE, **ws, speed_fraction=1.0, joint_speed_max=(10.0,) * 6,
+                                  tcp_speed_max=1.0), 1.0, fk=_fk_xyz)
+    g.filter(np.array([1.0 + 1e-9, 0, 0, 0, 0, 0]), state(q0))  # TCP speed exactly 1 + 1e-9 m/s
+    w = HostWatchdog(0.25)
+    w.feed(0.0)
+    assert not w.expired(0.25 + 1e-12)  # exactly timeout + the allowance: not yet
+
+
+def test_jump_message_names_the_worst_ratio_not_the_largest_step():
+    f = make(tcp_speed_max=10.0)
+    caps = 0.25 * QD_MAX * PERIOD  # joint 0's cap (120 deg/s) is smaller than joint 3's (180 deg/s)
+    q = np.array(Q0)
+    q[0] += 1.5 * caps[0]
+    q[3] += 1.2 * caps[3]  # a larger step, a smaller ratio
+    with pytest.raises(SafetyViolation, match="^jump: joint 0 would move"):
+        f.filter(q, state())
+
+
+def test_scaled_counts_every_period_and_flags_reset():
+    f = make(jump_policy="scale", tcp_speed_max=10.0)
+    caps = 0.25 * QD_MAX * PERIOD
+    q = np.array(Q0)
+    for k in range(3):
+        out = f.filter(q + np.array([3 * caps[0], 0, 0, 0, 0, 0]), state(q))
+        q = np.array(out)
+    assert f.scaled == 3 and f.accepted == 3
+    w = HostWatchdog(0.1)
+    w.feed(0.0)
+    w.poll(1.0, lambda: None)
+    with pytest.raises(WatchdogTripped):
+        w.raise_if_tripped()
+    assert w.tripped is False
+    assert not is_loopback("localhostX") and not is_loopback("X127.0.0.1")
