@@ -914,3 +914,37 @@ def test_drift_clock_window_cut_edges():
     assert e.resets == 1 and e.n == 1 and e.rebuilds == 1
     e.update(0.5, 0.0)  # the same time again is not backwards
     assert e.resets == 1 and e.n == 2
+
+
+def test_more_edges_found_by_mutation():
+    _exact(P.FramingError, "checksum b'4X' is not two hex digits", P.decode_line, line_with(GOOD_BODY)[:-4] + b"4X")
+    n = P.MAX_LINE
+    # an over-long line whose tail from its last '$' is a line of exactly MAX_LINE bytes plus the CR: recovered
+    f = P.Framer()
+    out = f.feed(b"g" * 40 + _padded_line(n))
+    assert len(out) == 1 and f.stats.overflows == 1
+    # a partial line from its '$' of exactly MAX_LINE bytes is kept when the buffer bound is hit
+    g = P.Framer()
+    part = _padded_line(n)[:n]
+    g.feed(b"x" * 5 + part)
+    assert g.buffered == n and g.stats.overflows == 1
+    assert len(g.feed(_padded_line(n)[n:])) == 1
+    h = P.Framer()
+    h.feed(b"x" * 5 + part + b"0")  # one more byte: the line from '$' is too long to keep
+    assert h.buffered == 0
+    k = P.Framer()  # the comments kept: the last 8 by default
+    k.feed(b"".join(b"# c%d\r\n" % i for i in range(10)))
+    assert list(k.comments) == [b"# c%d" % i for i in range(2, 10)]
+    u = P.MicrosUnwrapper()
+    u.update(50)
+    u.update(50)
+    assert u.wraps == 0 and u.restarts == 0
+
+
+def test_drift_clock_cut_keeps_the_point_at_the_window_start():
+    e = P.DriftClockEstimator(window=1.0)
+    for k in range(5):  # 0 .. 1.0 in quarter seconds (exact in binary)
+        e.update(0.25 * k, 0.0)
+    assert e.rebuilds == 0 and e.n == 5
+    e.update(1.25, 0.0)  # the oldest (0) is past 1.1 windows: cut at 1.25 - 1 = 0.25, which stays
+    assert e.rebuilds == 1 and e.n == 5 and e.span == 1.0

@@ -336,3 +336,11 @@ def test_swing_and_offset_figures_by_hand(planner):
     assert worst > 0 and plan.sideways_swing == pytest.approx(worst, abs=1e-15)
     side0 = np.array([-math.sin(0.4), math.cos(0.4)])
     assert plan.offset_from_start_line == pytest.approx(float(np.max(np.abs((w - w[0]) @ side0))), abs=1e-15)
+
+
+def test_a_turn_of_one_radian_and_the_default_sampling(planner):
+    plan = planner.plan(GaitSpec(ab=1.35, hee=1.26, rock=ROCK, steps=3, heading=0.0, turn_per_pair=1.0))
+    assert plan.steps[0].contact.shape == (41, 2)
+    assert plan.steps[2].heading == 1.0
+    lean = plan.steps[2].apex[:2] - plan.steps[2].contact_start
+    assert math.atan2(lean[1], lean[0]) == pytest.approx(1.0, abs=1e-12)

@@ -502,3 +502,11 @@ def test_types_table_is_the_rtde_guides():
     r = Recipe(1, ("b",), ("BOOL",))
     assert r.pack([True]) == b"\x00\x05U\x01\x01" and r.pack([False]) == b"\x00\x05U\x01\x00"
     assert r.unpack(b"\x01\x01") == {"b": True}
+
+
+def test_one_byte_payloads_are_enough():
+    assert codec.data_recipe_id(b"\x05") == 5
+    assert codec.unpack_setup_reply(b"\x07") == (7, [])
+    _exact(codec.MalformedPacket, "'M' (v2): message length 0 overruns the 1-byte payload", codec.unpack_text_message,
+           b"\x00")
+    assert codec.unpack_text_message(b"\x00\x00\x01") == codec.TextMessage("", "", 1)
