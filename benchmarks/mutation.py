@@ -117,9 +117,30 @@ def results(work: Path) -> dict[str, str]:
     return out
 
 
-def diff_of(work: Path, name: str) -> str:
-    r = mutmut(work, "show", name)
-    return r.stdout
+_DIFFS = """
+import sys
+from mutmut.mutation.diff_apply import find_mutant, get_diff_for_mutant
+for name in sys.argv[1:]:
+    m = find_mutant(name)
+    print("\\0" + name)
+    print(get_diff_for_mutant(name, path=m.path))
+"""
+
+
+def diffs_of(work: Path, names: list[str]) -> dict[str, str]:
+    """Each mutant's diff against the original, from one mutmut process (`mutmut show` per mutant is slow)."""
+    if not names:
+        return {}
+    env = dict(os.environ)
+    env.pop("MUTANT_UNDER_TEST", None)
+    r = subprocess.run([sys.executable, "-c", _DIFFS, *names], cwd=work, env=env, text=True, capture_output=True)
+    if r.returncode != 0:
+        raise SystemExit(f"reading the mutants' diffs failed:\n{r.stderr[-3000:]}")
+    out = {}
+    for block in r.stdout.split("\0")[1:]:
+        name, _, diff = block.partition("\n")
+        out[name] = diff
+    return out
 
 
 def mutated_lines(diff: str) -> list[str]:
@@ -158,7 +179,7 @@ def main(argv=None) -> int:
         res = results(work)
         elapsed = time.perf_counter() - t0
         print(f"mutation testing: {', '.join(modules)} against {' '.join(tests)} "
-              f"(mutmut, --max-children {a.max_children}, {elapsed:.0f} s)")
+              f"(mutmut, --max-children {a.max_children}, {elapsed:.0f} s)", flush=True)
         total = {"all": 0, STATUS_KILLED: 0, STATUS_SURVIVED: 0, STATUS_TIMEOUT: 0, "other": 0}
         survivors = []
         for m in modules + (["all"] if len(modules) > 1 else []):
@@ -175,8 +196,10 @@ def main(argv=None) -> int:
                     kinds = sorted({v for v in mine.values() if v not in c})
                     print(f"    other = {', '.join(kinds)}")
         explained, unexplained = [], []
-        for name in sorted(survivors, key=lambda s: (function_of(s), int(s.rsplit("_", 1)[1]))):
-            diff = diff_of(work, name)
+        survivors.sort(key=lambda s: (function_of(s), int(s.rsplit("_", 1)[1])))
+        diffs = diffs_of(work, survivors)
+        for name in survivors:
+            diff = diffs.get(name, "")
             lines = mutated_lines(diff)
             hit = next((e for e in equivalents if e["function"] == function_of(name)
                         and any(e["mutated"].strip() == ln for ln in lines)), None)

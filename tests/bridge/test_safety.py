@@ -393,7 +393,7 @@ def test_watchdog_timeout_must_be_positive(bad):
 
 def test_watchdog_boundary_and_rearm():
     w = HostWatchdog(0.25)  # exact in binary: last + timeout is exact
-    assert not w.armed and w.trips == 0 and not w.tripped
+    assert not w.armed and w.trips == 0 and w.tripped is False
     w.feed(2.0)
     assert w.armed and w.last == 2.0
     assert not w.expired(2.25)  # exactly the timeout: not yet
