@@ -39,6 +39,8 @@ setup(
             "yourdfpy>=0.0.56",
         ],
         "rtde": ["ur_rtde==1.6.5"],
+        # benchmarks/mutation.py (mutation score of a module against its own tests); not needed by the suite
+        "mutation": ["mutmut==3.10.0"],
     },
     entry_points={"console_scripts": ["rockwalk=scripts.rockwalk:main"]},
 )
