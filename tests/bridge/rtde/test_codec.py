@@ -510,3 +510,11 @@ def test_one_byte_payloads_are_enough():
     _exact(codec.MalformedPacket, "'M' (v2): message length 0 overruns the 1-byte payload", codec.unpack_text_message,
            b"\x00")
     assert codec.unpack_text_message(b"\x00\x00\x01") == codec.TextMessage("", "", 1)
+
+
+def test_unsigned_bytes_past_127_in_requests_and_messages():
+    assert codec.pack_protocol_request(0xFFFE) == b"\x00\x05V\xff\xfe"  # uint16, not int16
+    assert codec.pack_text_message(codec.TextMessage("a", "", 200)) == b"\x00\x07M\x01a\x00\xc8"  # uint8 level
+    e = _exact(codec.RecipeError, "inputs refused (IN_USE: b, c)", codec.recipe_from_reply, ["a", "b", "c"], 1,
+               ["DOUBLE", "IN_USE", "IN_USE"], "inputs")
+    assert e.in_use == ("b", "c")
