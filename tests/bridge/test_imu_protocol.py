@@ -948,3 +948,26 @@ def test_drift_clock_cut_keeps_the_point_at_the_window_start():
     assert e.rebuilds == 0 and e.n == 5
     e.update(1.25, 0.0)  # the oldest (0) is past 1.1 windows: cut at 1.25 - 1 = 0.25, which stays
     assert e.rebuilds == 1 and e.n == 5 and e.span == 1.0
+
+
+def test_exact_full_scale_allowance_and_defaults():
+    # exactly the full scale plus half an LSB is still written
+    g = P.GYRO_MAX + P.GYRO_LSB / 2
+    a = P.ACCEL_MAX + P.ACCEL_LSB / 2
+    P.format_line(ImuSample(**{**GOOD, "gyro": (g, -g, 0.0), "accel": (a, -a, 0.0)}))
+    (line,) = make_lines(1)
+    f = P.Framer()
+    assert f.feed(line)[0].t_host == 0.0  # the default host stamp
+    assert f.feed_events(line)[0].t_host == 0.0
+    assert f.feed_events(line, t_host=4.5)[0].t_host == 4.5
+    f.feed(line[:10])
+    assert f.stats.bytes == 3 * len(line) + 10  # cumulative
+    t = P.SequenceTracker()
+    for s in (5, 5, 5, 6):
+        t.update(s)
+    assert t.duplicates == 2
+    e = P.DriftClockEstimator()
+    e.update(1.0, 2.0)
+    e.offset_at(1.0)
+    e.reset()
+    _exact(ValueError, "no clock estimate yet: feed samples first", e.offset_at, 1.0)
