@@ -12,8 +12,9 @@ gets no mutants/ folder and no mutmut configuration; the copy is deleted afterwa
 
 Equivalent mutants (a change no test can observe because the behaviour is the same) are listed in
 benchmarks/mutation_equivalent.toml as [[equivalent]] tables: `function` (mutmut's name of the function,
-without the __mutmut_N suffix), `mutated` (the mutated source line, stripped) and `reason`. A survivor that
-matches one is printed as equivalent with its reason; the others are printed as unexplained. The score counts
+without the __mutmut_N suffix), `original` and `mutated` (the source line the mutant changes and its mutated
+form, stripped) and `reason`. A survivor whose diff matches one is printed as equivalent with its reason (the
+match is by content, so it survives mutmut renumbering the mutants); the others are printed as unexplained. The score counts
 every mutant (equivalents are not taken out of it).
 """
 from __future__ import annotations
@@ -68,7 +69,7 @@ def load_equivalents() -> list[dict]:
     data = tomllib.loads(EQUIVALENT_FILE.read_text())
     out = data.get("equivalent", [])
     for e in out:
-        for k in ("function", "mutated", "reason"):
+        for k in ("function", "original", "mutated", "reason"):
             if not isinstance(e.get(k), str) or not e[k].strip():
                 raise SystemExit(f"{EQUIVALENT_FILE.name}: every [[equivalent]] needs a non-empty {k!r}: {e!r}")
     return out
@@ -147,6 +148,10 @@ def mutated_lines(diff: str) -> list[str]:
     return [ln[1:].strip() for ln in diff.splitlines() if ln.startswith("+") and not ln.startswith("+++")]
 
 
+def original_lines(diff: str) -> list[str]:
+    return [ln[1:].strip() for ln in diff.splitlines() if ln.startswith("-") and not ln.startswith("---")]
+
+
 def function_of(name: str) -> str:
     return name.split("__mutmut_")[0]
 
@@ -200,9 +205,9 @@ def main(argv=None) -> int:
         diffs = diffs_of(work, survivors)
         for name in survivors:
             diff = diffs.get(name, "")
-            lines = mutated_lines(diff)
+            lines, before = mutated_lines(diff), original_lines(diff)
             hit = next((e for e in equivalents if e["function"] == function_of(name)
-                        and any(e["mutated"].strip() == ln for ln in lines)), None)
+                        and e["mutated"].strip() in lines and e["original"].strip() in before), None)
             (explained if hit else unexplained).append((name, res[name], lines, diff, hit))
         print(f"  equivalent survivors ({len(explained)}):")
         for name, status, lines, _, hit in explained:

@@ -1,5 +1,5 @@
 """benchmarks/mutation_equivalent.toml stays true to the code: every listed equivalent mutant names a function
-that exists, a mutated line that differs from the code (it is a mutation of a line that is there), and a reason.
+that exists, an original line that is in it, a mutated line that differs from the original, and a reason.
 benchmarks/mutation.py's own parsing helpers are checked on a real mutmut diff's shape."""
 from __future__ import annotations
 
@@ -40,14 +40,15 @@ def test_equivalents_name_real_functions_and_real_mutations():
     assert entries
     cache: dict[str, dict[str, str]] = {}
     for e in entries:
-        assert set(e) == {"function", "mutated", "reason"} and len(e["reason"]) > 20, e
+        assert set(e) == {"function", "original", "mutated", "reason"} and len(e["reason"]) > 20, e
         module = e["function"].split(".x")[0]
         path = ROOT / (module.replace(".", "/") + ".py")
         assert path.is_file(), e
         funcs = cache.setdefault(module, _functions(path))
         assert e["function"] in funcs, e
         lines = [ln.strip() for ln in funcs[e["function"]].splitlines()]
-        assert e["mutated"] not in lines, f"not a mutation (the code reads so): {e}"
+        assert e["original"] in lines, f"the original line is no longer in the function: {e}"
+        assert e["mutated"] != e["original"], e
 
 
 def test_bench_helpers():
@@ -56,6 +57,6 @@ def test_bench_helpers():
     assert m.dotted("bridge/rtde/codec.py") == "bridge.rtde.codec"
     assert m.function_of("bridge.safety.xǁSafetyFilterǁfilter__mutmut_12") == "bridge.safety.xǁSafetyFilterǁfilter"
     diff = "--- a.py\n+++ b.py\n@@ -1 +1 @@\n-    x = 1\n+    x = 2\n"
-    assert m.mutated_lines(diff) == ["x = 2"]
+    assert m.mutated_lines(diff) == ["x = 2"] and m.original_lines(diff) == ["x = 1"]
     for module, tests in m.TESTS.items():
         assert (ROOT / module).is_file() and all((ROOT / t).is_file() for t in tests)
