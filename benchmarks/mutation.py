@@ -185,7 +185,6 @@ def main(argv=None) -> int:
         elapsed = time.perf_counter() - t0
         print(f"mutation testing: {', '.join(modules)} against {' '.join(tests)} "
               f"(mutmut, --max-children {a.max_children}, {elapsed:.0f} s)", flush=True)
-        total = {"all": 0, STATUS_KILLED: 0, STATUS_SURVIVED: 0, STATUS_TIMEOUT: 0, "other": 0}
         survivors = []
         for m in modules + (["all"] if len(modules) > 1 else []):
             prefix = dotted(m) + "." if m != "all" else ""
