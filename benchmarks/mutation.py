@@ -3,7 +3,7 @@
 
     pip install -e ".[mutation]"
     nice -n 10 python benchmarks/mutation.py bridge/safety.py [--tests tests/bridge/test_safety.py ...]
-        [--max-children 1] [--workdir DIR] [--keep] [--diffs]
+        [--max-children 1] [--workdir DIR] [--keep] [--diffs] [--timeout-multiplier 1]
 
 The module is a path (bridge/safety.py) or a dotted name (bridge.safety); without --tests its test files are
 taken from TESTS below. Several modules may be named: they are mutated in one run, counted per module and in
@@ -75,7 +75,7 @@ def load_equivalents() -> list[dict]:
     return out
 
 
-def prepare(work: Path, modules: list[str], tests: list[str]) -> None:
+def prepare(work: Path, modules: list[str], tests: list[str], timeout_multiplier: float) -> None:
     ignore = shutil.ignore_patterns("__pycache__", "*.pyc", ".hypothesis", "mutants")
     for name in COPY:
         src = ROOT / name
@@ -89,6 +89,9 @@ def prepare(work: Path, modules: list[str], tests: list[str]) -> None:
     lines += ["also_copy =", "    pytest.ini", "    setup.py"]
     lines += ["pytest_add_cli_args_test_selection ="] + [f"    {t}" for t in tests]
     lines += ["pytest_add_cli_args =", "    -q", "    -p", "    no:randomly"]
+    # a mutant is "timed out" past (its tests' CPU time in the stats run + 1 s) x 2 x this, in CPU seconds;
+    # mutmut's default 15 lets an endless loop burn ~15 CPU minutes on a busy 2-core machine
+    lines += [f"timeout_multiplier = {timeout_multiplier}"]
     (work / "setup.cfg").write_text("\n".join(lines) + "\n")
     # made now: a PYTHONPATH entry that does not exist when the interpreter starts is cached as unusable,
     # and the imports would then fall through to the installed (unmutated) package
@@ -164,6 +167,8 @@ def main(argv=None) -> int:
     ap.add_argument("--workdir", type=Path, help="scratch copy here (default: a temporary folder)")
     ap.add_argument("--keep", action="store_true", help="keep the scratch copy (mutmut browse / show there)")
     ap.add_argument("--diffs", action="store_true", help="print each unexplained survivor's diff")
+    ap.add_argument("--timeout-multiplier", type=float, default=1.0,
+                    help="CPU-time limit per mutant: (its tests' time + 1 s) x 2 x this (default 1; mutmut's is 15)")
     a = ap.parse_args(argv)
 
     modules = [module_path(m) for m in a.modules]
@@ -176,7 +181,7 @@ def main(argv=None) -> int:
     work.mkdir(parents=True, exist_ok=True)
     t0 = time.perf_counter()
     try:
-        prepare(work, modules, tests)
+        prepare(work, modules, tests, a.timeout_multiplier)
         r = mutmut(work, "run", "--max-children", str(a.max_children))
         if r.returncode != 0:
             print(r.stdout[-4000:], r.stderr[-4000:], sep="\n", file=sys.stderr)
