@@ -344,3 +344,13 @@ def test_a_turn_of_one_radian_and_the_default_sampling(planner):
     assert plan.steps[2].heading == 1.0
     lean = plan.steps[2].apex[:2] - plan.steps[2].contact_start
     assert math.atan2(lean[1], lean[0]) == pytest.approx(1.0, abs=1e-12)
+
+
+def test_plan_to_goal_takes_points_with_a_height(planner):
+    """start / goal / base may be 3D points (an apex position): only x and y count."""
+    flat = planner.plan_to_goal(ab=1.35, hee=1.26, rock=ROCK, start=(0.1, -0.05), goal=(0.5, 0.3), base_xy=(0.0, 0.1),
+                                reach=2.0)
+    tall = planner.plan_to_goal(ab=1.35, hee=1.26, rock=ROCK, start=(0.1, -0.05, 1.26), goal=(0.5, 0.3, 0.0),
+                                base_xy=(0.0, 0.1, 0.9), reach=2.0)
+    np.testing.assert_array_equal(tall.plan.waypoints, flat.plan.waypoints)
+    assert tall.goal.shape == (2,) and tall.miss == flat.miss
