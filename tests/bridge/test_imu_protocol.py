@@ -971,3 +971,43 @@ def test_exact_full_scale_allowance_and_defaults():
     e.offset_at(1.0)
     e.reset()
     _exact(ValueError, "no clock estimate yet: feed samples first", e.offset_at, 1.0)
+
+
+@pytest.mark.parametrize("axis", range(6))
+def test_every_axis_is_named_in_its_errors(axis):
+    names = ("gx", "gy", "gz", "ax", "ay", "az")
+    gyro, accel = ["0.0"] * 3, ["0.0", "0.0", "9.81"]
+    if axis < 3:
+        g = list(gyro)
+        g[axis] = "1e3"
+        fmt = _body(gyro=g)
+        g[axis] = "-40.000"
+        rng = _body(gyro=g)
+        want_range = f"{names[axis]} = -40.0 rad/s beyond the BNO055's 2000 deg/s"
+    else:
+        a = list(accel)
+        a[axis - 3] = "1e3"
+        fmt = _body(accel=a)
+        a[axis - 3] = "200.00"
+        rng = _body(accel=a)
+        want_range = f"{names[axis]} = 200.0 m/s^2 beyond 16 g"
+    _exact(P.FieldFormatError, f"{names[axis]}: b'1e3' is not a plain decimal number", P.decode_line, line_with(fmt))
+    _exact(P.RangeError, want_range, P.decode_line, line_with(rng))
+
+
+def test_framer_more_edges():
+    (a,) = make_lines(1)
+    assert len(P.Framer().feed(b"\n" + a)) == 1  # a newline first in the buffer is an empty line, not the end
+    assert len(P.Framer().feed(b"\r\n\n" + a)) == 1
+    n = P.MAX_LINE
+    f = P.Framer()
+    out = f.feed(b"y" * (n + 5) + a, t_host=6.25)  # the good tail of an over-long line keeps its host stamp
+    assert [s.t_host for s in out] == [6.25] and str(f.last_error) == "over-long line" and f.stats.bad_framing == 1
+    g = P.Framer()
+    g.feed(b"x" * (n + 2))
+    g.feed(b"x" * (n + 2))
+    assert g.stats.overflows == 2 and g.stats.lines == 2
+    assert P.ClockOffsetEstimator().window == 5.0
+    one = P.DriftClockEstimator()  # one point: no slope to fit, so no drift (not the cap)
+    one.update(3.0, 5.0)
+    assert one.drift == 0.0 and one.offset == 2.0
