@@ -1011,3 +1011,17 @@ def test_framer_more_edges():
     one = P.DriftClockEstimator()  # one point: no slope to fit, so no drift (not the cap)
     one.update(3.0, 5.0)
     assert one.drift == 0.0 and one.offset == 2.0
+
+
+def test_drift_clock_same_time_only_and_counters():
+    e = P.DriftClockEstimator()
+    e.update(1.0, 2.0)
+    e.update(1.0, 2.5)  # the same device time, later and higher: no second hull vertex (no vertical edge)
+    assert e.offset == 1.0 and e.drift == 0.0 and e.n == 2
+    r = P.DriftClockEstimator(window=1.0)
+    for t in (5.0, 1.0, 0.5):  # two restarts
+        r.update(t, t + 1.0)
+    assert r.resets == 2
+    for k in range(1, 40):  # a cut every 0.1 s or so of device time past 1.1 windows: several rebuilds
+        r.update(0.5 + 0.1 * k, 1.5 + 0.1 * k)
+    assert r.rebuilds >= 2
