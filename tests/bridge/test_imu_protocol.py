@@ -1015,9 +1015,9 @@ def test_framer_more_edges():
 
 def test_drift_clock_same_time_only_and_counters():
     e = P.DriftClockEstimator()
-    e.update(1.0, 2.0)
-    e.update(1.0, 2.5)  # the same device time, later and higher: no second hull vertex (no vertical edge)
-    assert e.offset == 1.0 and e.drift == 0.0 and e.n == 2
+    e.update(1.0, 3.0)
+    e.update(1.0, 3.5)  # the same device time, later and higher: no second hull vertex (no vertical edge)
+    assert e.offset == 2.0 and e.drift == 0.0 and e.n == 2
     r = P.DriftClockEstimator(window=1.0)
     for t in (5.0, 1.0, 0.5):  # two restarts
         r.update(t, t + 1.0)
