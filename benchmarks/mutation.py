@@ -3,7 +3,8 @@
 
     pip install -e ".[mutation]"
     nice -n 10 python benchmarks/mutation.py bridge/safety.py [--tests tests/bridge/test_safety.py ...]
-        [--max-children 1] [--workdir DIR] [--keep] [--diffs] [--timeout-multiplier 1]
+        [--max-children 1] [--workdir DIR] [--keep] [--diffs] [--timeout-multiplier 1.5] [--timeout-constant 10]
+        [--workdir DIR --rerun-timeouts]
 
 The module is a path (bridge/safety.py) or a dotted name (bridge.safety); without --tests its test files are
 taken from TESTS below. Several modules may be named: they are mutated in one run, counted per module and in
@@ -75,7 +76,15 @@ def load_equivalents() -> list[dict]:
     return out
 
 
-def prepare(work: Path, modules: list[str], tests: list[str], timeout_multiplier: float) -> None:
+def timeout_lines(multiplier: float, constant: float) -> list[str]:
+    # mutmut stops a mutant's test run at (its tests' time in the stats run + constant) x multiplier seconds of
+    # wall clock (and twice that of CPU) and counts it "timed out". Its defaults (1 s, x 15) let an endless
+    # loop hold a worker for minutes; x 1 with 1 s stops honest runs on a loaded machine (a 3 ms test takes
+    # ~1.1 s to run in a fresh worker). 10 s x 1.5 leaves honest runs 3x room and caps a hang at ~15 s + 1.5x.
+    return [f"timeout_multiplier = {multiplier}", f"timeout_constant = {constant}"]
+
+
+def prepare(work: Path, modules: list[str], tests: list[str], timeout: list[str]) -> None:
     ignore = shutil.ignore_patterns("__pycache__", "*.pyc", ".hypothesis", "mutants")
     for name in COPY:
         src = ROOT / name
@@ -89,9 +98,7 @@ def prepare(work: Path, modules: list[str], tests: list[str], timeout_multiplier
     lines += ["also_copy =", "    pytest.ini", "    setup.py"]
     lines += ["pytest_add_cli_args_test_selection ="] + [f"    {t}" for t in tests]
     lines += ["pytest_add_cli_args =", "    -q", "    -p", "    no:randomly"]
-    # a mutant is "timed out" past (its tests' CPU time in the stats run + 1 s) x 2 x this, in CPU seconds;
-    # mutmut's default 15 lets an endless loop burn ~15 CPU minutes on a busy 2-core machine
-    lines += [f"timeout_multiplier = {timeout_multiplier}"]
+    lines += timeout
     (work / "setup.cfg").write_text("\n".join(lines) + "\n")
     # made now: a PYTHONPATH entry that does not exist when the interpreter starts is cached as unusable,
     # and the imports would then fall through to the installed (unmutated) package
@@ -167,8 +174,12 @@ def main(argv=None) -> int:
     ap.add_argument("--workdir", type=Path, help="scratch copy here (default: a temporary folder)")
     ap.add_argument("--keep", action="store_true", help="keep the scratch copy (mutmut browse / show there)")
     ap.add_argument("--diffs", action="store_true", help="print each unexplained survivor's diff")
-    ap.add_argument("--timeout-multiplier", type=float, default=1.0,
-                    help="CPU-time limit per mutant: (its tests' time + 1 s) x 2 x this (default 1; mutmut's is 15)")
+    ap.add_argument("--timeout-multiplier", type=float, default=1.5,
+                    help="time limit per mutant: (its tests' time + constant) x this, wall seconds (default 1.5)")
+    ap.add_argument("--timeout-constant", type=float, default=10.0, help="see --timeout-multiplier (default 10 s)")
+    ap.add_argument("--rerun-timeouts", action="store_true",
+                    help="with --workdir of an earlier run: run its timed-out mutants again under the current "
+                         "limits (a killed or surviving mutant does not depend on them), then report")
     a = ap.parse_args(argv)
 
     modules = [module_path(m) for m in a.modules]
@@ -181,9 +192,19 @@ def main(argv=None) -> int:
     work.mkdir(parents=True, exist_ok=True)
     t0 = time.perf_counter()
     try:
-        prepare(work, modules, tests, a.timeout_multiplier)
-        r = mutmut(work, "run", "--max-children", str(a.max_children))
-        if r.returncode != 0:
+        timeout = timeout_lines(a.timeout_multiplier, a.timeout_constant)
+        if a.rerun_timeouts:
+            if not (a.workdir and (work / "mutants").is_dir()):
+                raise SystemExit("mutation.py: --rerun-timeouts needs the --workdir of an earlier run")
+            cfg = [ln for ln in (work / "setup.cfg").read_text().splitlines() if not ln.startswith("timeout_")]
+            (work / "setup.cfg").write_text("\n".join(cfg + timeout) + "\n")
+            names = [k for k, v in results(work).items() if v == STATUS_TIMEOUT]
+            print(f"re-running {len(names)} timed-out mutants", flush=True)
+            r = mutmut(work, "run", "--max-children", str(a.max_children), *names) if names else None
+        else:
+            prepare(work, modules, tests, timeout)
+            r = mutmut(work, "run", "--max-children", str(a.max_children))
+        if r is not None and r.returncode != 0:
             print(r.stdout[-4000:], r.stderr[-4000:], sep="\n", file=sys.stderr)
             raise SystemExit(f"mutmut run failed (exit {r.returncode})")
         res = results(work)
