@@ -1025,3 +1025,34 @@ def test_drift_clock_same_time_only_and_counters():
     for k in range(1, 40):  # a cut every 0.1 s or so of device time past 1.1 windows: several rebuilds
         r.update(0.5 + 0.1 * k, 1.5 + 0.1 * k)
     assert r.rebuilds >= 2
+
+
+@pytest.mark.parametrize("axis", range(4))
+def test_every_quaternion_component_is_named(axis):
+    q = ["1.0", "0.0", "0.0", "0.0"]
+    q[axis] = "1e0"
+    _exact(P.FieldFormatError, f"{('qw', 'qx', 'qy', 'qz')[axis]}: b'1e0' is not a plain decimal number", P.decode_line,
+           line_with(_body(quat=tuple(q))))
+
+
+def test_shown_fields_are_cut_at_16_bytes_and_counters_count_up():
+    long = "x" * 20
+    _exact(P.FieldFormatError, "gx: b'xxxxxxxxxxxxxxxx' is not a plain decimal number", P.decode_line,
+           line_with(_body(gyro=(long, "0.0", "0.0"))))
+    _exact(P.FieldFormatError, "seq: b'xxxxxxxxxxxxxxxx' is not an unsigned decimal integer", P.decode_line,
+           line_with(_body(seq=long)))
+    _exact(P.FieldFormatError, "header b'RWIMUXXXXXXXXXXX', expected b'RWIMU'", P.decode_line,
+           line_with(_body(header="RWIMU" + "X" * 15)))
+    with pytest.raises(P.FramingError, match=r"^line does not end with '\*HH'$"):
+        P.decode_line(line_with(GOOD_BODY)[:-2] + b" \r\n")  # only CR / LF are stripped, not spaces
+    (a,) = make_lines(1)
+    f = P.Framer()
+    assert f.last_error is None
+    assert len(f.feed(b"x" + a)) == 1 and f.stats.bad_framing == 1 and f.stats.lines == 2  # '$' at index 1
+    u = P.MicrosUnwrapper()
+    for t in (2**32 - 5, 5, 2**31, 2**32 - 5, 5):  # two wraps, always forward
+        u.update(t)
+    assert u.wraps == 2 and u.restarts == 0
+    u.update(1)
+    u.update(0)  # two restarts
+    assert u.restarts == 2
