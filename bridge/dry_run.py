@@ -36,6 +36,7 @@ from twin.sim.hand import Hand
 from twin.sim.imu import SimImu, SimImuConfig
 from twin.sim.scene import Scene
 from twin.sim.scene_config import SceneConfig
+from twin.sim.world import WorldConfig, apply_world
 
 RATES = {125: CB3_PERIOD, 500: E_SERIES_PERIOD}
 
@@ -62,6 +63,8 @@ class DryRunConfig:
     max_time: float | None = None  # s of simulated time; None: from the number of steps
     faults: Faults = field(default_factory=Faults)
     predict: bool = True  # run the model's gait prediction for the summary
+    #: the world the run happens in against the twin the controller models (twin.sim.world; None: the twin)
+    world: WorldConfig | None = None
 
 
 class LinkFailure:
@@ -226,7 +229,11 @@ def run_dry(cfg: DryRunConfig, out: str | Path, *, progress: bool = True, gui: b
                             preset=scene_cfg.preset, damping=scene_cfg.damping)
     wall0 = time.perf_counter()
     prediction = None
-    with Scene(scene_cfg) as scene:
+    imu_cfg = dataclasses.replace(cfg.imu, seed=cfg.seed)
+    # the simulated world: the twin's scene and IMU with the world's differences (the controller, the estimator
+    # and the prediction keep the twin's: scene_cfg, cfg.imu)
+    world_scene, world_imu = apply_world(cfg.world, scene_cfg, imu_cfg)
+    with Scene(world_scene) as scene:
         phi0 = gait.rock if gait.start == "hand" else 0.0
         apex0 = np.array([start_xy[0], start_xy[1], gait.hee + scene.rim_floor_offset])
         scene.reset_rest(apex0, phi0, gait.heading)
@@ -242,8 +249,7 @@ def run_dry(cfg: DryRunConfig, out: str | Path, *, progress: bool = True, gui: b
             prediction = predict(gait, preset=scene_cfg.preset, damping=scene_cfg.damping, start_xy=start_xy)
         if gait.goal is None:
             _check_reachable(ccfg, scene, gait, start_xy, prediction)
-        imu_cfg = dataclasses.replace(cfg.imu, seed=cfg.seed)
-        imu = LinkFailure(scene.attach_imu(SimImu(imu_cfg)))
+        imu = LinkFailure(scene.attach_imu(SimImu(world_imu)))
         recorder = None
         if video is not None:
             from twin.sim.video import VideoRecorder
@@ -261,6 +267,8 @@ def run_dry(cfg: DryRunConfig, out: str | Path, *, progress: bool = True, gui: b
                        "release_after_s": cfg.release_after, "gait": dataclasses.asdict(gait),
                        "scene": dataclasses.asdict(scene_cfg), "imu": dataclasses.asdict(imu_cfg),
                        "faults": dataclasses.asdict(cfg.faults)}
+        if cfg.world is not None and not cfg.world.is_twin:
+            config_dict["world"] = cfg.world.to_dict()
         writer = RunWriter(out, config_dict)
         bar = None
         if progress:

@@ -48,6 +48,10 @@ def add_arguments(p) -> None:
                    help="control rate, Hz: 125 (UR10 CB3, the paper's) or 500 (e-Series)")
     p.add_argument("--damping", type=v.number(0.0, 1.0, unit="N m s/rad", why="a damper only removes energy"),
                    default=None, help="the twin's damper, N m s/rad (default: the calibrated 0.070)")
+    p.add_argument("--world", type=v.world_file(), default=None, metavar="FILE.toml",
+                   help="the world the run happens in, against the twin the controller models (twin/sim/world.py: "
+                        "AB and mass errors, losses, IMU latency, noise, bias, mounting): a 'real' run with a known "
+                        "reality gap")
     p.add_argument("--seed", type=v.count(0, 2**31 - 1), default=0, help="simulated IMU seed")
     p.add_argument("--out", default=None, metavar="RUN_DIR", help="run folder (default runs/sim-<time>)")
     p.add_argument("--video", type=v.out_file(), default=None, metavar="FILE.mp4|.gif",
@@ -104,7 +108,7 @@ def run(args) -> int:
     if args.out is None:
         out.parent.mkdir(exist_ok=True)
     cfg = DryRunConfig(gait=gait, rate=args.rate, start_xy=tuple(args.start_xy) if args.start_xy else None,
-                       scene=scene, seed=args.seed, predict=not args.no_predict)
+                       scene=scene, seed=args.seed, predict=not args.no_predict, world=args.world)
     res = run_dry(cfg, out, progress=not (args.quiet or args.json), gui=args.gui, video=args.video,
                   plots=not args.no_plots)
     s = res.summary

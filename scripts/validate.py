@@ -126,6 +126,62 @@ def in_file(what: str = "input"):
     return parse
 
 
+def world_file():
+    """A world file (twin.sim.world: the reality gap of a "real" run against the twin), loaded: a
+    twin.sim.world.WorldConfig. A missing file, a TOML that does not parse or a bad field names the flag."""
+    exists = in_file("world")
+
+    def parse(text: str):
+        exists(text)
+        from twin.sim.world import load_world
+
+        try:
+            return load_world(text)
+        except ValueError as exc:
+            raise argparse.ArgumentTypeError(str(exc)) from None
+
+    parse.__name__ = "world file"
+    return parse
+
+
+def run_dir(what: str = "run"):
+    """A run folder to read (twin.runs.folder): it must exist and hold config.toml, signals.csv, events.jsonl."""
+
+    def parse(text: str) -> str:
+        p = Path(text)
+        if not p.exists():
+            raise argparse.ArgumentTypeError(f"{what} folder {text!r} does not exist")
+        if not p.is_dir():
+            raise argparse.ArgumentTypeError(f"{what} folder {text!r} is not a folder")
+        missing = [n for n in ("config.toml", "signals.csv", "events.jsonl") if not (p / n).is_file()]
+        if missing:
+            raise argparse.ArgumentTypeError(f"{text!r} is not a run folder (no {', '.join(missing)})")
+        return text
+
+    parse.__name__ = "run folder"
+    return parse
+
+
+def out_dir():
+    """A folder to write into: it may exist (its files are replaced); its parent must exist."""
+
+    def parse(text: str) -> str:
+        if not text:
+            raise argparse.ArgumentTypeError("needs a folder name")
+        p = Path(text)
+        if p.exists() and not p.is_dir():
+            raise argparse.ArgumentTypeError(f"{text!r} exists and is not a folder")
+        parent = p.parent if str(p.parent) else Path(".")
+        if not parent.is_dir():
+            raise argparse.ArgumentTypeError(f"folder {str(parent)!r} does not exist (create it first)")
+        if not os.access(parent, os.W_OK):
+            raise argparse.ArgumentTypeError(f"folder {str(parent)!r} is not writable")
+        return text
+
+    parse.__name__ = "folder"
+    return parse
+
+
 def out_file(suffix: str | None = None):
     """A file to write: its folder must exist (it is not created) and it must not be a folder; with `suffix`
     (".png"), the name must end with it."""
@@ -198,4 +254,4 @@ def require(condition: bool, flag: str, message: str) -> None:
 
 
 __all__ = ["angle_deg", "check_display", "count", "heading_deg", "in_file", "normalise_deg", "number",
-           "open_output", "out_file", "port", "require"]
+           "open_output", "out_dir", "out_file", "port", "require", "run_dir", "world_file"]

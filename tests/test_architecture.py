@@ -25,7 +25,7 @@ ALLOWED = {
     "analysis": set(),
     "runs": {"model", "analysis"},
     "sim": {"model", "robot"},
-    "experiments": {"model", "sim", "robot", "estimation", "analysis"},
+    "experiments": {"model", "sim", "robot", "estimation", "analysis", "runs"},
 }
 #: parts that must not load pybullet, even indirectly
 NO_PYBULLET = ("model", "estimation", "robot", "control", "analysis", "runs")

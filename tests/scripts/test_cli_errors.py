@@ -96,6 +96,10 @@ CASES = [
     (["estimate", "--imu", "socket://127.0.0.1:9", "--duration", "1"], ["--imu", "refused"]),
     (["estimate", "--imu", "loop://", "--estimator-config", "{tmp}/e.toml"], ["--estimator-config"]),
     (["estimate", "--imu", "loop://", "--mount-rpy-deg", "0", "nan", "0"], ["--mount-rpy-deg"]),
+    # sim
+    (["sim", "--world", "{tmp}/missing.toml"], ["--world", "missing.toml", "does not exist"]),
+    (["sim", "--world", "{bad_toml}"], ["--world", "plan.json", "TOML"]),
+    (["sim", "--world", "{bad_world}"], ["--world", "ab_eror"]),
     # wait-ready
     (["wait-ready", "{tmp}/never.ready", "--timeout", "0.3"], ["never.ready", "--timeout"]),
     (["wait-ready", "{tmp}/x.ready", "--timeout", "0"], ["--timeout"]),
@@ -105,9 +109,16 @@ CASES = [
 ]
 
 
+def _bad_world(tmp_path) -> str:
+    f = tmp_path / "world.toml"
+    f.write_text("[object]\nab_eror = 0.05\n")  # a misspelt field
+    return str(f)
+
+
 def _expand(argv, tmp_path):
-    bad = _bad_toml(tmp_path)
-    return [a.replace("{tmp}", str(tmp_path)).replace("{bad_toml}", bad) for a in argv]
+    bad, world = _bad_toml(tmp_path), _bad_world(tmp_path)
+    return [a.replace("{tmp}", str(tmp_path)).replace("{bad_toml}", bad).replace("{bad_world}", world)
+            for a in argv]
 
 
 def _ids():

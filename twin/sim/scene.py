@@ -47,7 +47,7 @@ from dataclasses import dataclass
 import numpy as np
 import pybullet as p
 
-from twin.model.geometry import load_preset
+from twin.model.geometry import MassProperties, load_preset
 from twin.model.kinematics import ConeKinematics, Configuration, euler_from_rotation
 from twin.model.ur10 import ik_nearest
 from twin.sim import object_urdf
@@ -57,6 +57,18 @@ from twin.sim.holders import Holder, HolderSite, cage_clearance, make_holder
 from twin.sim.imu import SimImu
 from twin.sim.scene_config import SceneConfig
 from twin.sim.scene_imu import SceneImu
+
+
+def _simulated_preset(preset, cfg: SceneConfig):
+    """The preset with SceneConfig's mass-property changes (mass_scale, inertia_scale, com_offset): the object
+    the twin simulates, which a world file (twin.sim.world) can make differ from the one the controller models."""
+    if cfg.mass_scale == 1.0 and cfg.inertia_scale == 1.0 and not any(cfg.com_offset):
+        return preset
+    m = preset.mass
+    mass = MassProperties(mass=m.mass * cfg.mass_scale,
+                          com=tuple(float(c + d) for c, d in zip(m.com, cfg.com_offset)),
+                          inertia=tuple(float(v * cfg.mass_scale * cfg.inertia_scale) for v in m.inertia))
+    return dataclasses.replace(preset, mass=mass)
 
 
 @dataclass(frozen=True)
@@ -117,7 +129,7 @@ class Scene:
         from twin.sim.arm import Ur10Arm
 
         self.config = cfg = config or SceneConfig()
-        self.preset = load_preset(cfg.preset)
+        self.preset = _simulated_preset(load_preset(cfg.preset), cfg)
         self.geometry = self.preset.geometry
         self.kin = ConeKinematics(self.geometry, cfg.ab)
         self.time_step = cfg.time_step

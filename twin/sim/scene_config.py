@@ -9,7 +9,7 @@ import math
 from dataclasses import dataclass, replace
 from pathlib import Path
 
-from twin.config import load_toml
+from twin.config import finite_tuple, load_toml
 from twin.sim.dissipation import DEFAULT_DAMPING
 
 DEFAULT_SCENE_FILE = Path(__file__).resolve().parents[1] / "presets" / "scene_default.toml"
@@ -34,6 +34,12 @@ class SceneConfig:
     # the object and where it is held
     preset: str = "cad_1p04kg"  # twin.model.geometry preset name (or a preset TOML path)
     ab: float = 1.35  # grip point A: distance from B along the rod, m (Table I row 1)
+    # the simulated object's mass properties against the preset's (a "real" object that differs from the model:
+    # twin.sim.world): mass and inertia about the centre of mass times mass_scale, the inertia times
+    # inertia_scale on top, the centre of mass moved by com_offset (body frame, m)
+    mass_scale: float = 1.0
+    inertia_scale: float = 1.0
+    com_offset: tuple[float, float, float] = (0.0, 0.0, 0.0)
     # HolderKind (the TOML strings "cage" / "pivot" are converted): "cage": plate with a hole around the rod;
     # "pivot": ideal ball joint tool-A
     holder: HolderKind = HolderKind.CAGE
@@ -95,7 +101,7 @@ class SceneConfig:
                 raise ValueError(f"{name} must be a positive finite number, got {v!r}")
 
         for name in ("ab", "time_step", "gravity", "cage_hole_diameter", "cage_standoff", "cage_thickness",
-                     "cage_mass"):
+                     "cage_mass", "mass_scale", "inertia_scale"):
             pos(name)
         for name, kind in (("cage_mount", CageMount), ("holder", HolderKind)):
             try:  # the TOML's string -> the enum member (a frozen dataclass: set through object)
@@ -128,6 +134,7 @@ class SceneConfig:
             raise ValueError(f"solver_iterations must be an integer in 1..1000, got {self.solver_iterations!r}")
         if not isinstance(self.cage_capsules, int) or not (6 <= self.cage_capsules <= 64):
             raise ValueError(f"cage_capsules must be an integer in 6..64, got {self.cage_capsules!r}")
+        object.__setattr__(self, "com_offset", finite_tuple(self.com_offset, 3, "com_offset (m)"))
         if len(self.arm_base_position) != 3 or not all(math.isfinite(float(v)) for v in self.arm_base_position):
             raise ValueError(f"arm_base_position must be 3 finite numbers (m), got {self.arm_base_position!r}")
         if self.arm_base_position[2] < 0:
