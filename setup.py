@@ -30,6 +30,8 @@ setup(
         # videos of dry runs: imageio writes the frames, imageio-ffmpeg ships the ffmpeg binary for MP4
         "imageio>=2.30,<3",
         "imageio-ffmpeg>=0.5,<1",
+        # rockwalk export: run folders as MCAP for Foxglove
+        "mcap>=1.2,<2",
     ],
     extras_require={
         "test": [
