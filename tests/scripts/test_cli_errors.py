@@ -100,6 +100,17 @@ CASES = [
     (["sim", "--world", "{tmp}/missing.toml"], ["--world", "missing.toml", "does not exist"]),
     (["sim", "--world", "{bad_toml}"], ["--world", "plan.json", "TOML"]),
     (["sim", "--world", "{bad_world}"], ["--world", "ab_eror"]),
+    # replay / compare / calibrate / export
+    (["replay", "{tmp}/nowhere"], ["RUN_DIR", "nowhere", "does not exist"]),
+    (["replay", "{tmp}"], ["RUN_DIR", "not a run folder", "config.toml"]),
+    (["compare", "{tmp}", "{tmp}/b"], ["RUN_A", "not a run folder"]),
+    (["calibrate", "{tmp}", "--params", "damping"], ["RUN_DIR", "not a run folder"]),
+    (["export", "{tmp}", "--mcap", "{tmp}/x.mcap"], ["RUN_DIR", "not a run folder"]),
+    (["calibrate", "{fake_run}", "--params", "damping,stiffness"], ["--params", "stiffness", "choose from"]),
+    (["calibrate", "{fake_run}", "--params", "ab,ab"], ["--params", "twice"]),
+    (["export", "{fake_run}", "--mcap", "{tmp}/x.txt"], ["--mcap", ".mcap"]),
+    (["replay", "{fake_run}", "--out", "{tmp}/r"], ["no measured joint trajectory"]),
+    (["compare", "{fake_run}", "{fake_run}", "--out", "{tmp}/nowhere/r"], ["--out", "does not exist"]),
     # wait-ready
     (["wait-ready", "{tmp}/never.ready", "--timeout", "0.3"], ["never.ready", "--timeout"]),
     (["wait-ready", "{tmp}/x.ready", "--timeout", "0"], ["--timeout"]),
@@ -115,10 +126,18 @@ def _bad_world(tmp_path) -> str:
     return str(f)
 
 
+def _fake_run(tmp_path) -> str:
+    d = tmp_path / "fake_run"  # the files of a run folder, empty: the flags after it are checked
+    d.mkdir(exist_ok=True)
+    for name in ("config.toml", "signals.csv", "events.jsonl"):
+        (d / name).write_text("")
+    return str(d)
+
+
 def _expand(argv, tmp_path):
-    bad, world = _bad_toml(tmp_path), _bad_world(tmp_path)
+    bad, world, run = _bad_toml(tmp_path), _bad_world(tmp_path), _fake_run(tmp_path)
     return [a.replace("{tmp}", str(tmp_path)).replace("{bad_toml}", bad).replace("{bad_world}", world)
-            for a in argv]
+            .replace("{fake_run}", run) for a in argv]
 
 
 def _ids():

@@ -77,9 +77,11 @@ class CalibrateConfig:
     params: tuple[str, ...] = DEFAULT_PARAMS
     source: str = "auto"  # "auto" (est: what a live run has), "est" or "true"
     theta_weight: float = 1.0  # the tilt's residuals against the rocking angle's
-    max_evals: int = 40  # replays at most
+    max_evals: int = 40  # replays at most in the search (the uncertainty adds 2 per mechanical parameter)
     seed_offset: int = 1  # the replay's simulated IMU seed = the run's + this (its noise is not the run's)
-    diff_step: float = 0.2  # finite-difference step, in units of each parameter's scale
+    simplex: float = 2.0  # the first simplex's size, in units of each parameter's scale
+    xatol: float = 0.05  # the search stops when the simplex is this small (scale units) ...
+    diff_step: float = 0.5  # the uncertainty's finite-difference step, in units of each parameter's scale
 
     def __post_init__(self):
         unknown = [p for p in self.params if p not in PARAMS]
@@ -176,9 +178,11 @@ class _Problem:
         self.names = list(cfg.params)
         self.spec = [PARAMS[n] for n in self.names]
         self.x0 = np.array([_start(p, self.twin_scene) for p in self.spec])
+        self.lat = [i for i, p in enumerate(self.spec) if p.key == "imu.latency_extra"]
+        self.mech = [i for i, p in enumerate(self.spec) if p.key != "imu.latency_extra"]
         self.evals = 0
         self.history: list[dict] = []
-        self._cache: dict[tuple, np.ndarray] = {}
+        self._cache: dict[tuple, tuple] = {}
 
     def world(self, values) -> WorldConfig:
         changes = {}
@@ -192,32 +196,63 @@ class _Problem:
         replay(self.run_dir, out, ReplayConfig(world=world, seed=self.seed, imu=self.source == "est"))
         return RunFolder(out)
 
-    def residuals(self, values) -> np.ndarray:
-        values = np.clip(np.asarray(values, dtype=float), [p.lo for p in self.spec], [p.hi for p in self.spec])
-        key = tuple(np.round(values, 12))
-        if key in self._cache:
-            return self._cache[key]
-        shift = 0.0
-        sim_values = list(values)
-        for i, p in enumerate(self.spec):
-            if p.key == "imu.latency_extra":  # a shift of the replay's signals, not a re-simulation (module doc)
-                shift = float(values[i])
-                sim_values[i] = 0.0
-        out = self.work / f"eval{self.evals:03d}"
-        rep = self._replay(self.world(sim_values), out)
-        self.evals += 1
-        ob = observables(rep, self.source)
+    def signals(self, mech_values) -> tuple:
+        """(t, phi, theta) of the replay with these mechanical values (the latency 0: it is a shift)."""
+        mech_values = np.clip(np.asarray(mech_values, dtype=float), [self.spec[i].lo for i in self.mech],
+                              [self.spec[i].hi for i in self.mech])
+        key = tuple(np.round(mech_values, 12))
+        if key not in self._cache:
+            values = self.x0.copy()
+            values[self.mech] = mech_values
+            values[self.lat] = 0.0
+            out = self.work / f"eval{self.evals:03d}"
+            ob = observables(self._replay(self.world(values), out), self.source)
+            self.evals += 1
+            shutil.rmtree(out, ignore_errors=True)
+            ok_phi, ok_th = np.isfinite(ob.phi), np.isfinite(ob.theta)
+            self._cache[key] = (ob.t[ok_phi], ob.phi[ok_phi], ob.t[ok_th], ob.theta[ok_th])
+        return self._cache[key]
+
+    def residuals_at(self, sig, shift: float) -> np.ndarray:
+        tp, phi, tt, th = sig
         tq = self.t - shift
-        ok_phi, ok_th = np.isfinite(ob.phi), np.isfinite(ob.theta)
-        phi_b = np.interp(tq, ob.t[ok_phi], ob.phi[ok_phi])
-        th_b = np.interp(tq, ob.t[ok_th], ob.theta[ok_th])
-        r = np.concatenate([self.phi - phi_b, self.cfg.theta_weight * (self.theta - th_b)])
-        r = np.where(np.isfinite(r), r, math.radians(30.0))  # a replay that lost the object: far off
-        self._cache[key] = r
-        self.history.append({"values": dict(zip(self.names, map(float, values))),
-                             "rms_deg": math.degrees(float(np.sqrt(np.mean(r ** 2))))})
-        shutil.rmtree(out, ignore_errors=True)
-        return r
+        r = np.concatenate([self.phi - np.interp(tq, tp, phi), self.cfg.theta_weight * (self.theta - np.interp(tq, tt, th))])
+        return np.where(np.isfinite(r), r, math.radians(30.0))  # a replay that lost the object: far off
+
+    def best_shift(self, sig) -> float:
+        """The latency (a shift of the replay's signals) that fits best, for these mechanics."""
+        from scipy.optimize import minimize_scalar
+
+        if not self.lat:
+            return 0.0
+        p = self.spec[self.lat[0]]
+        hi = min(p.hi, 0.2)
+        grid = np.arange(p.lo, hi + 1e-9, 0.002)  # coarse first: the cost has a minimum per rocking period
+        costs = [float(np.sum(self.residuals_at(sig, x) ** 2)) for x in grid]
+        i = int(np.argmin(costs))
+        a, b = grid[max(i - 1, 0)], grid[min(i + 1, len(grid) - 1)]
+        if b <= a:
+            return float(grid[i])
+        res = minimize_scalar(lambda x: float(np.sum(self.residuals_at(sig, x) ** 2)), bounds=(a, b),
+                              method="bounded", options={"xatol": 1e-5})
+        return float(res.x)
+
+    def profile(self, mech_values) -> tuple[float, np.ndarray, float]:
+        """(rms, residuals, best latency) at these mechanical values."""
+        sig = self.signals(mech_values)
+        shift = self.best_shift(sig)
+        r = self.residuals_at(sig, shift)
+        rms = float(np.sqrt(np.mean(r ** 2)))
+        vals = self.x0.copy()
+        vals[self.mech] = mech_values
+        vals[self.lat] = shift
+        self.history.append({"values": dict(zip(self.names, map(float, vals))), "rms_deg": math.degrees(rms)})
+        return rms, r, shift
+
+    def full(self, values) -> np.ndarray:
+        """The residuals at all the values (latency included)."""
+        values = np.asarray(values, dtype=float)
+        return self.residuals_at(self.signals(values[self.mech]), float(values[self.lat[0]]) if self.lat else 0.0)
 
 
 def _errors(run_dir: Path, world: WorldConfig | None, seed: int, work: Path, name: str, sources) -> dict:
@@ -237,8 +272,6 @@ def _errors(run_dir: Path, world: WorldConfig | None, seed: int, work: Path, nam
 
 def calibrate(run_dir: str | Path, config: CalibrateConfig | None = None) -> CalibrationResult:
     """Fit the parameters (module doc) to the run folder `run_dir`."""
-    from scipy.optimize import least_squares
-
     cfg = config or CalibrateConfig()
     run_dir = Path(run_dir)
     wall0 = time.perf_counter()
@@ -248,32 +281,33 @@ def calibrate(run_dir: str | Path, config: CalibrateConfig | None = None) -> Cal
         scales = np.array([p.scale for p in prob.spec])
         lo = np.array([p.lo for p in prob.spec])
         hi = np.array([p.hi for p in prob.spec])
+        r0 = prob.full(prob.x0)
+        values = prob.x0.copy()
+        if prob.mech:
+            from scipy.optimize import minimize
 
-        def fun(z):
-            return prob.residuals(prob.x0 + scales * z)
-
-        r0 = fun(np.zeros(len(scales)))
-        z_lo, z_hi = (lo - prob.x0) / scales, (hi - prob.x0) / scales
-        h = cfg.diff_step
-
-        def jac(z):
-            """Forward differences of a fixed step h (in units of each parameter's scale: a physics run's residuals
-            are not smooth below ~1e-3 of a parameter's scale, so scipy's relative steps near 0 would see noise),
-            taken backwards at an upper bound."""
-            r = fun(z)
-            J = np.empty((len(r), len(z)))
-            for i in range(len(z)):
-                dz = np.zeros(len(z))
-                dz[i] = h if z[i] + h <= z_hi[i] else -h
-                J[:, i] = (fun(z + dz) - r) / dz[i]
-            return J
-
-        sol = least_squares(fun, np.zeros(len(scales)), jac=jac, bounds=(z_lo, z_hi), x_scale=1.0, method="trf",
-                            max_nfev=max(2, cfg.max_evals // (len(scales) + 1)), xtol=1e-3, ftol=1e-4)
-        z = sol.x
-        values = prob.x0 + scales * z
-        r = prob.residuals(values)
-        J = jac(sol.x) / scales  # d r / d value
+            ms = scales[prob.mech]
+            m0 = prob.x0[prob.mech]
+            zb = list(zip((lo[prob.mech] - m0) / ms, (hi[prob.mech] - m0) / ms))
+            k = len(prob.mech)
+            # Nelder-Mead (the replay is a physics run: no gradients, and its cost is not smooth below ~1e-3 of a
+            # scale), a first simplex one scale unit along each parameter
+            simplex = np.vstack([np.zeros(k), np.eye(k) * cfg.simplex])
+            sol = minimize(lambda z: prob.profile(m0 + ms * z)[0], np.zeros(k), method="Nelder-Mead",
+                           bounds=zb, options={"initial_simplex": simplex, "xatol": cfg.xatol, "fatol": 1e-7,
+                                               "maxfev": cfg.max_evals})
+            values[prob.mech] = m0 + ms * np.clip(sol.x, [b[0] for b in zb], [b[1] for b in zb])
+        _, r, shift = prob.profile(values[prob.mech])
+        values[prob.lat] = shift
+        # the Jacobian at the optimum, for the uncertainty: central differences of one scale unit x diff_step for
+        # the mechanics (replays), of 0.5 ms for the latency (shifts)
+        J = np.empty((len(r), len(values)))
+        for i in range(len(values)):
+            d = 0.0005 if i in prob.lat else cfg.diff_step * scales[i]
+            up, dn = values.copy(), values.copy()
+            up[i] = min(values[i] + d, hi[i])
+            dn[i] = max(values[i] - d, lo[i])
+            J[:, i] = (prob.full(up) - prob.full(dn)) / (up[i] - dn[i])
         n_eff = effective_count(r[: len(prob.t)]) * (len(r) / len(prob.t))
         dof = max(n_eff - len(values), 1.0)
         s2 = float(r @ r) / len(r) * n_eff / dof  # the residual variance

@@ -152,7 +152,7 @@ class Follower:
 
     def __init__(self, gait: GaitConfig, twin_scene: SceneConfig, twin_imu: SimImuConfig,
                  world: WorldConfig | None = None, *, q0, start_apex_xy, imu: bool = True, hand: bool | None = None,
-                 arm: str = "ur10"):
+                 arm: str = "ur10", phi0: float | None = None, heading: float | None = None):
         from twin.sim.hand import Hand
         from twin.sim.scene import Scene
 
@@ -161,9 +161,11 @@ class Follower:
         self.scene = Scene(scene_cfg)
         try:
             s = self.scene
-            phi0 = gait.rock if gait.start == "hand" else 0.0
+            if phi0 is None:
+                phi0 = gait.rock if gait.start == "hand" else 0.0
+            heading = gait.heading if heading is None else heading
             apex0 = np.array([start_apex_xy[0], start_apex_xy[1], gait.hee + s.rim_floor_offset])
-            s.reset_rest(apex0, phi0, gait.heading, q_ref=np.asarray(q0, dtype=float))
+            s.reset_rest(apex0, phi0, heading, q_ref=np.asarray(q0, dtype=float))
             self.hand = None
             if (gait.start == "hand") if hand is None else hand:
                 self.hand = Hand(s)
@@ -178,7 +180,7 @@ class Follower:
                                                           damping=twin_scene.damping)) if imu else None
         if self.estimator is not None:
             self.estimator.held(self.hand is not None)
-        self.psi = model_kin.psi_for_lean(phi0, gait.hee, gait.heading)
+        self.psi = model_kin.psi_for_lean(phi0, gait.hee, heading)
         self._psi_t: float | None = None
         self.est = None
         self.params = UR10 if arm == "ur10" else UR10E
