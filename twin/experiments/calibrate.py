@@ -1,8 +1,9 @@
 """Calibration: the twin's uncertain parameters fitted to a recorded run (`rockwalk calibrate RUN_DIR`).
 
 The run's measured joint trajectory is replayed through the twin (twin.experiments.replay) with candidate values
-of the parameters, and scipy.optimize.least_squares moves them until the replay's rocking angle (and tilt) match
-the run's. What is compared is what a live run has -- the estimator's phi and theta (source "est": the run's own
+of the parameters, and scipy.optimize's Nelder-Mead moves them until the replay's rocking angle (and tilt) match
+the run's in the least-squares sense (a physics run has no gradient, and its cost is not smooth at the small
+steps finite differences take: least squares' trust region collapsed on it, measured). What is compared is what a live run has -- the estimator's phi and theta (source "est": the run's own
 estimator on the real IMU against the same estimator on the twin's simulated IMU) -- or the simulation's truth
 when both runs have it (source "true", an emulated run's independent check).
 
@@ -19,10 +20,13 @@ Parameters (`PARAMS`; each a field of the world file, twin.sim.world):
 The latency only delays the measured signal (the run's arm motion, which the replay follows, already holds the
 controller's reaction to it), so it is fitted as a time shift of the replay's estimated signals -- smooth in the
 parameter, where re-simulating the IMU's delivery would be a staircase in steps of the sample period -- and the
-written world file then simulates it (imu.latency_extra). Residuals: the run's signal minus the replay's on the
+written world file then simulates it (imu.latency_extra). It is profiled out: for each replay the best shift is
+found on the replay's signals (a 2 ms grid, then a bounded scalar minimisation), so the search's dimension is
+the mechanical parameters' only. Residuals: the run's signal minus the replay's on the
 run's rows over the walk (from the release to the last step zero), radians.
 
-Uncertainty: the Gauss-Newton covariance s^2 (J^T J)^-1 at the optimum, with s^2 the residual variance and the
+Uncertainty: the Gauss-Newton covariance s^2 (J^T J)^-1 at the optimum (J by central differences: half a scale
+unit per mechanical parameter, two replays each; 0.5 ms for the latency), with s^2 the residual variance and the
 sample count taken as the effective number of independent residuals (the rows over the integrated
 autocorrelation time of the residual, which at a control period of 8 ms is far from white): a 1-sigma figure
 for the fit's noise, not for model error the parameters cannot express.

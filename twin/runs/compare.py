@@ -173,6 +173,8 @@ def compare_runs(path_a: str | Path, path_b: str | Path, config: CompareConfig |
     # global lag after the alignment, over the whole compared walk
     lo_w, hi_w = float(oa.t[walk_a][0]), float(oa.t[walk_a][-1])
     lag, corr = best_shift(oa.t, oa.phi, ob.t, ob.phi, offset, lo_w, hi_w, cfg.step_lag, cfg.grid)
+    if math.isfinite(lag) and abs(lag - offset) >= cfg.step_lag - 1.5 * cfg.grid:
+        lag = corr = math.nan  # the best shift is the search's edge: no one lag fits the walk (periods differ)
     # per-step timing: local shifts, tracked from step to step
     timing = []
     prev = offset
