@@ -65,8 +65,9 @@ def main() -> int:
             if not (rep / "summary.json").exists():
                 replay(real, rep, ReplayConfig(seed=101))
             o = jsonable(compare_runs(real, rep, CompareConfig(source="est", align="clock")))["overall"]
-            print(f"{name}: compare REAL REPLAY (estimates, same clock): lag of the replay {o['lag_ms']:+.1f} ms "
-                  f"(the run's estimate {-o['lag_ms']:+.1f} ms behind), phi rms {o['phi_rms_diff_deg']:.2f} deg")
+            lag = "none fits the walk" if o["lag_ms"] is None else f"{o['lag_ms']:+.1f} ms"
+            print(f"{name}: compare REAL REPLAY (estimates, same clock): lag of the replay's estimate {lag}, step "
+                  f"timing {o['step_timing_diff_ms_mean']:+.1f} ms, phi rms {o['phi_rms_diff_deg']:.2f} deg")
             if a.calibrate:
                 res = calibrate(real, CalibrateConfig(params=("damping", "ab", "latency")))
                 par = ", ".join(f"{k} {p['value']:.4g} +- {p['sd']:.2g} {p['unit']}" for k, p in res.params.items())
