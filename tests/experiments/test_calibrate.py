@@ -14,7 +14,7 @@ LATENCY = 0.02  # s of IMU latency beyond the twin's
 
 
 def test_calibrate_recovers_the_damper(damped_run):
-    res = calibrate(damped_run, CalibrateConfig(params=("damping",), max_evals=16))
+    res = calibrate(damped_run, CalibrateConfig(params=("damping",), max_evals=12, xatol=0.15))
     d = res.params["damping"]
     assert res.source == "est" and d["start"] == 0.070
     assert abs(d["value"] - DAMPING_REAL) < 0.1 * DAMPING_REAL, d
