@@ -168,15 +168,29 @@ def default_start(gait: GaitConfig) -> tuple[float, float]:
     return (-0.5 * expected * math.cos(gait.heading), -0.5 * expected * math.sin(gait.heading))
 
 
+def twin_workcell(scene_cfg: SceneConfig) -> Workcell:
+    """The twin's workcell (the arm's base on its pedestal, the cage's hole on tool0): what the dry run gives
+    the controller, and a live run rehearsed on the emulated twin."""
+    from twin.model.geometry import load_preset
+
+    rod_d = load_preset(scene_cfg.preset).geometry.rod_diameter
+    return Workcell(base_position=scene_cfg.arm_base_position, base_yaw=scene_cfg.arm_base_yaw,
+                    tcp_offset=(0.0, 0.0, scene_cfg.cage_standoff),
+                    cage_clearance=0.5 * (scene_cfg.cage_hole_diameter - rod_d), floor_height=0.0)
+
+
 def _check_reachable(ccfg: ControllerConfig, scene: Scene, gait: GaitConfig, start_xy, prediction) -> None:
+    check_reachable(ccfg, scene.arm.joint_positions(), gait, prediction)
+
+
+def check_reachable(ccfg: ControllerConfig, q0, gait: GaitConfig, prediction) -> None:
     """Before any motion: the goal (or, in heading mode, the walk the prediction expects) within the arm's
-    reach along the whole way (twin.control.workspace). A goal out of reach is an error; a step count that
-    would walk out of reach is one too (the walk would stop at the edge)."""
+    reach along the whole way (twin.control.workspace), from the arm's joints q0 at the start. A goal out of
+    reach is an error; a step count that would walk out of reach is one too (the walk would stop at the edge)."""
     from twin.control.workspace import expected_path, first_unreachable
     from twin.model import ur10, ur10_fast
 
     w = ccfg.workcell
-    q0 = scene.arm.joint_positions()
     params = ur10.UR10 if w.arm == "ur10" else ur10.UR10E
     tool = ur10_fast.fk(q0, params)
     t_wb = w.world_from_base()
@@ -189,9 +203,15 @@ def _check_reachable(ccfg: ControllerConfig, scene: Scene, gait: GaitConfig, sta
             raise ValueError(f"--goal {gait.goal[0]:g} {gait.goal[1]:g}: out of the arm's reach: {s:.2f} m along the "
                              f"way the apex would be at ({at[0]:.2f}, {at[1]:.2f}) m: {why}")
         return
-    length = prediction.displacement if prediction is not None else 0.016 * gait.steps
-    pair = 2.0 * length / max(gait.steps, 1)
-    path = expected_path(apex_w[:2], gait.heading, length, gait.turn_per_pair, pair)
+    way = np.asarray(prediction.waypoints, dtype=float) if prediction is not None else np.zeros((0, 3))
+    if len(way) >= 2:
+        # the path the prediction walks (the 3D model, the same rule: a turning walk's A' also jogs sideways at
+        # every turn, about |GA'| times the turn, so its circle is wider than the turns alone make it)
+        path = way[:, :2] - way[0, :2] + apex_w[:2]
+        length = float(np.sum(np.linalg.norm(np.diff(path[::2], axis=0), axis=1)))  # along the pairs: no zigzag
+    else:
+        length = 0.016 * gait.steps
+        path = expected_path(apex_w[:2], gait.heading, length, gait.turn_per_pair, 2.0 * length / max(gait.steps, 1))
     bad = first_unreachable(w, tool, q0, apex_w, path)
     if bad is not None:
         s, at, why = bad
@@ -221,12 +241,8 @@ def run_dry(cfg: DryRunConfig, out: str | Path, *, progress: bool = True, gui: b
     period = RATES[cfg.rate]
     scene_cfg = dataclasses.replace(cfg.scene, ab=gait.ab, gui=gui or cfg.scene.gui)
     start_xy = cfg.start_xy if cfg.start_xy is not None else default_start(gait)
-    rod_d = __import__("twin.model.geometry", fromlist=["load_preset"]).load_preset(scene_cfg.preset).geometry.rod_diameter
-    workcell = Workcell(base_position=scene_cfg.arm_base_position, base_yaw=scene_cfg.arm_base_yaw,
-                        tcp_offset=(0.0, 0.0, scene_cfg.cage_standoff),
-                        cage_clearance=0.5 * (scene_cfg.cage_hole_diameter - rod_d))
-    ccfg = ControllerConfig(gait=gait, workcell=dataclasses.replace(workcell, floor_height=0.0),
-                            preset=scene_cfg.preset, damping=scene_cfg.damping)
+    ccfg = ControllerConfig(gait=gait, workcell=twin_workcell(scene_cfg), preset=scene_cfg.preset,
+                            damping=scene_cfg.damping)
     wall0 = time.perf_counter()
     prediction = None
     imu_cfg = dataclasses.replace(cfg.imu, seed=cfg.seed)
@@ -325,4 +341,5 @@ def run_dry(cfg: DryRunConfig, out: str | Path, *, progress: bool = True, gui: b
     return DryRunResult(out=Path(out), controller=result, summary=summary, wall_s=wall, sim_s=sim_s)
 
 
-__all__ = ["DryRunConfig", "DryRunResult", "Faults", "World", "run_dry"]
+__all__ = ["DryRunConfig", "DryRunResult", "Faults", "World", "check_reachable", "default_start", "run_dry",
+           "twin_workcell"]
