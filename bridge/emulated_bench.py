@@ -44,6 +44,7 @@ from twin.sim.hand import Hand
 from twin.sim.imu import SimImu, SimImuConfig
 from twin.sim.scene import Scene
 from twin.sim.scene_config import SceneConfig
+from twin.sim.world import apply_world
 
 RELEASE_SPEED = 0.01  # rad/s: the arm counts as held still below this joint speed (every joint)
 TRUTH_EVERY = 0.01  # s of simulated time between truth rows
@@ -110,12 +111,16 @@ class EmulatedBench:
 
     def __init__(self, gait: GaitConfig, *, scene_config: SceneConfig | None = None, start_xy=None, hand: bool = True,
                  sink=None, imu_config: SimImuConfig | None = None, seed: int = 0, release_after: float = 1.0,
-                 truth: str | Path | None = None, gui: bool = False, apex_height: float | None = None):
+                 truth: str | Path | None = None, gui: bool = False, apex_height: float | None = None,
+                 world=None):
         from bridge.dry_run import default_start
 
         if not (isinstance(release_after, (int, float)) and math.isfinite(release_after) and release_after >= 0):
             raise ValueError(f"release_after must be >= 0 s, got {release_after!r}")
         cfg = dataclasses.replace(scene_config or SceneConfig(), ab=gait.ab, gui=gui)
+        # a world file (twin.sim.world): the bench's object and IMU differ from the twin the host models
+        cfg, world_imu = apply_world(world, cfg, dataclasses.replace(imu_config or SimImuConfig(), seed=seed))
+        self.world = world
         self.gait = gait
         self.hee = gait.hee if apex_height is None else float(apex_height)
         if not 0.0 < self.hee < gait.ab:
@@ -132,7 +137,7 @@ class EmulatedBench:
             self.hand = Hand(scene) if hand else None
             if self.hand is not None:
                 self.hand.hold()
-            self.imu_config = dataclasses.replace(imu_config or SimImuConfig(), seed=seed)
+            self.imu_config = world_imu
             self.imu = scene.attach_imu(SimImu(self.imu_config)) if sink is not None else None
             if truth is not None:
                 self._truth_fh = open(truth, "w")
@@ -184,7 +189,8 @@ class EmulatedBench:
                 else "at rest (phi = 0)")
         return (f"twin scene: arm + object ({c.preset}, AB {c.ab} m, {c.holder}) {what}, A' at "
                 f"({self.start_xy[0]:.3f}, {self.start_xy[1]:.3f}) m, apex {self.hee} m high"
-                f"{', GUI' if c.gui else ''}")
+                f"{', GUI' if c.gui else ''}"
+                f"{'; world: ' + (self.world.name or 'differs from the twin') if self.world is not None and not self.world.is_twin else ''}")
 
     # ---- SimulatedArm --------------------------------------------------------------------------------------
     @property

@@ -68,6 +68,9 @@ def add_arguments(p) -> None:
     p.add_argument("--ideal-imu", action="store_true",
                    help="an ideal BNO055 (twin.sim.imu SimImuConfig.ideal) instead of the realistic default")
     p.add_argument("--imu-seed", type=v.count(0, 2**31 - 1), default=0, help="the simulated IMU's noise seed")
+    p.add_argument("--world", type=v.world_file(), default=None, metavar="FILE.toml",
+                   help="with --scene: the bench's world differs from the twin the host's controller models "
+                        "(twin/sim/world.py, as `rockwalk sim --world`): a 'real' run with a known reality gap")
     p.add_argument("--truth", type=v.out_file(), default=None, metavar="FILE.csv",
                    help="with --scene: write the object's true pose every 10 ms (what a live run cannot see)")
     p.add_argument("--gui", action="store_true", help="open the PyBullet window (needs --scene and a display)")
@@ -99,7 +102,7 @@ def _check_args(args) -> None:
     else:
         for flag, value in (("--scene-config", args.scene_config), ("--apex-height", args.apex_height),
                             ("--imu-tcp", args.imu_tcp), ("--imu-pty", args.imu_pty or None),
-                            ("--hand", args.hand or None), ("--truth", args.truth)):
+                            ("--hand", args.hand or None), ("--truth", args.truth), ("--world", args.world)):
             if value is not None:
                 raise ValueError(f"{flag} needs --scene")
         if args.gui:
@@ -168,7 +171,7 @@ def _build_scene(args):
     try:
         bench = EmulatedBench(gait, scene_config=cfg, start_xy=args.start_xy, hand=args.hand, sink=sink,
                               imu_config=imu_cfg, seed=args.imu_seed, release_after=args.release_after,
-                              truth=args.truth, gui=bool(args.gui), apex_height=h)
+                              truth=args.truth, gui=bool(args.gui), apex_height=h, world=args.world)
     except BaseException:
         if sink is not None:
             sink.close()

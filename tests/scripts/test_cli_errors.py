@@ -100,6 +100,7 @@ CASES = [
     (["sim", "--world", "{tmp}/missing.toml"], ["--world", "missing.toml", "does not exist"]),
     (["sim", "--world", "{bad_toml}"], ["--world", "plan.json", "TOML"]),
     (["sim", "--world", "{bad_world}"], ["--world", "ab_eror"]),
+    (["emulate-ur", "--world", "{good_world}"], ["--world", "needs --scene"]),
     # replay / compare / calibrate / export
     (["replay", "{tmp}/nowhere"], ["RUN_DIR", "nowhere", "does not exist"]),
     (["replay", "{tmp}"], ["RUN_DIR", "not a run folder", "config.toml"]),
@@ -137,7 +138,8 @@ def _fake_run(tmp_path) -> str:
 def _expand(argv, tmp_path):
     bad, world, run = _bad_toml(tmp_path), _bad_world(tmp_path), _fake_run(tmp_path)
     return [a.replace("{tmp}", str(tmp_path)).replace("{bad_toml}", bad).replace("{bad_world}", world)
-            .replace("{fake_run}", run) for a in argv]
+            .replace("{fake_run}", run)
+            .replace("{good_world}", str(ROOT / "twin" / "presets" / "worlds" / "ab_5cm.toml")) for a in argv]
 
 
 def _ids():

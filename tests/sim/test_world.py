@@ -120,3 +120,24 @@ def test_the_imu_of_a_world_arrives_later_by_its_extra_latency():
         lags = [x.t_host - x.t_device for x in imu.samples()]
     assert len(lags) >= 40
     assert np.allclose(lags, 0.005 + 0.02, atol=1e-9)
+
+
+def test_the_emulated_bench_runs_in_the_world():
+    """`rockwalk emulate-ur --scene --world` (bridge.emulated_bench): the bench's object is caged at the world's AB
+    and its IMU is the world's, while the gait (what the host's controller models) keeps its AB."""
+    from bridge.emulated_bench import EmulatedBench
+    from bridge.imu_stream import TcpSink
+    from twin.model.gait import GaitConfig
+
+    w = WorldConfig(name="gap").with_(**{"object.ab_error": 0.05, "imu.latency_extra": 0.02})
+    sink = TcpSink(0, "127.0.0.1")
+    try:
+        bench = EmulatedBench(GaitConfig(), hand=False, sink=sink, world=w)
+        try:
+            assert bench.scene.config.ab == pytest.approx(GaitConfig().ab + 0.05)
+            assert bench.imu_config.latency == pytest.approx(SimImuConfig().latency + 0.02)
+            assert "world: gap" in bench.description
+        finally:
+            bench.close()
+    finally:
+        sink.close()
