@@ -86,6 +86,11 @@ class CalibrateConfig:
     simplex: float = 2.0  # the first simplex's size, in units of each parameter's scale
     xatol: float = 0.05  # the search stops when the simplex is this small (scale units) ...
     diff_step: float = 0.5  # the uncertainty's finite-difference step, in units of each parameter's scale
+    #: True: the latency fitted as a shift of the replay's estimate (no replay per value); False: re-simulated in
+    #: the replay's IMU like the mechanics (1 ms resolution: the physics step). Since the estimator adapts its
+    #: model online (main at 9d5e732) both come out biased on short walks: 27.9 / 27.5 ms for 20 ms injected on
+    #: a 4-step walk, 34.5 ms (shift) on 8 steps, measured (before it: 18.7 ms)
+    latency_as_shift: bool = True
 
     def __post_init__(self):
         unknown = [p for p in self.params if p not in PARAMS]
@@ -182,8 +187,9 @@ class _Problem:
         self.names = list(cfg.params)
         self.spec = [PARAMS[n] for n in self.names]
         self.x0 = np.array([_start(p, self.twin_scene) for p in self.spec])
-        self.lat = [i for i, p in enumerate(self.spec) if p.key == "imu.latency_extra"]
-        self.mech = [i for i, p in enumerate(self.spec) if p.key != "imu.latency_extra"]
+        shift = cfg.latency_as_shift
+        self.lat = [i for i, p in enumerate(self.spec) if shift and p.key == "imu.latency_extra"]
+        self.mech = [i for i in range(len(self.spec)) if i not in self.lat]
         self.evals = 0
         self.history: list[dict] = []
         self._cache: dict[tuple, tuple] = {}
