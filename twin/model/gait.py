@@ -208,6 +208,44 @@ def load_gait(name_or_path: str | Path) -> GaitConfig:
     return load_toml(GaitConfig, p)
 
 
+ANGLE_FIELDS = {"rock", "heading", "turn_per_pair", "delta_min", "delta_max", "integral_limit", "max_turn"}
+
+
+def dump_gait(gait: GaitConfig, header: str = "") -> str:
+    """The gait as a TOML file that load_gait reads back to an equal GaitConfig (header: comment lines; angles
+    in radians, each with its degrees in a comment)."""
+    import dataclasses
+
+    def value(name, v):
+        if isinstance(v, bool):
+            text = "true" if v else "false"
+        elif isinstance(v, str):
+            text = '"' + v.replace("\\", "\\\\").replace('"', '\\"') + '"'
+        elif isinstance(v, int):
+            text = str(v)
+        elif isinstance(v, float):
+            text = repr(v)
+        elif isinstance(v, tuple):
+            text = "[" + ", ".join(repr(float(x)) for x in v) + "]"
+        else:
+            raise TypeError(f"gait field {name}: cannot write {v!r}")
+        if name in ANGLE_FIELDS and isinstance(v, float):
+            text += f"   # {math.degrees(v):.3f} deg"
+        return f"{name} = {text}"
+
+    lines = [f"# {ln}" if ln else "#" for ln in header.splitlines()]
+    tables = []
+    for f in dataclasses.fields(gait):
+        v = getattr(gait, f.name)
+        if dataclasses.is_dataclass(v):
+            tables.append((f.name, v))
+        elif v is not None:
+            lines.append(value(f.name, v))
+    for name, sub in tables:
+        lines += ["", f"[{name}]"] + [value(g.name, getattr(sub, g.name)) for g in dataclasses.fields(sub)]
+    return "\n".join(lines) + "\n"
+
+
 # ---- the relocation -------------------------------------------------------------------------------------------
 def forward_sense(kin: ConeKinematics, phi_end: float, h: float) -> float:
     """Sign of the relocation angle (about +z) that walks forward after a step ending at rim angle phi_end.
@@ -342,5 +380,5 @@ class Steering:
         return dist <= max(self.config.goal_tolerance, 0.5 * pair_length)
 
 
-__all__ = ["GAIT_DIR", "gait_names", "load_gait", "AmplitudeRegulator", "GaitConfig", "MoveConfig", "RegulatorConfig", "Steering", "SteeringConfig",
+__all__ = ["GAIT_DIR", "dump_gait", "gait_names", "load_gait", "AmplitudeRegulator", "GaitConfig", "MoveConfig", "RegulatorConfig", "Steering", "SteeringConfig",
            "StepMap", "forward_sense", "lean_direction", "mean_direction", "relocation_move", "rotate_about", "wrap"]
