@@ -30,6 +30,10 @@ setup(
         # videos of dry runs: imageio writes the frames, imageio-ffmpeg ships the ffmpeg binary for MP4
         "imageio>=2.30,<3",
         "imageio-ffmpeg>=0.5,<1",
+        # sweeps and the optimiser: Dask's distributed scheduler (an embedded LocalCluster by default, or an
+        # existing cluster's address), Optuna's TPE (trial constraints: 5.0 and later)
+        "dask[distributed]>=2024.1",
+        "optuna>=5.0,<6",
     ],
     extras_require={
         "test": [

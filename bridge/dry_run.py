@@ -51,58 +51,6 @@ class Faults:
 
 
 @dataclass(frozen=True)
-class Perturbation:
-    """How the twin's world differs from what the controller (and the prediction) are told: the controller is
-    configured with the nominal object (`DryRunConfig.scene`'s preset and damper, the gait's AB), the scene
-    is built with these changes. Neutral by default. For robustness studies (`rockwalk sweep`, `optimise`)."""
-
-    damping_scale: float = 1.0  # the scene's damper = nominal x this
-    ab_offset: float = 0.0  # m, the scene's AB - the gait's (the rod slides in the cage: docs/sources.md s2)
-    mass_scale: float = 1.0  # the object's mass x this (inertia scaled with it: same shape, denser)
-    inertia_scale: float = 1.0  # the inertia tensor about the centre of mass x this (on top of mass_scale)
-    com_shift: float = 0.0  # m, the centre of mass moved along the rod (+: towards the apex)
-
-    def __post_init__(self):
-        for name, lo, hi in (("damping_scale", 0.0, 10.0), ("ab_offset", -0.3, 0.3), ("mass_scale", 0.1, 10.0),
-                             ("inertia_scale", 0.1, 10.0), ("com_shift", -0.3, 0.3)):
-            v = getattr(self, name)
-            if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) or not lo <= v <= hi:
-                raise ValueError(f"perturbation {name} must be a number in [{lo}, {hi}], got {v!r}")
-            object.__setattr__(self, name, float(v))
-
-    @property
-    def changes_mass(self) -> bool:
-        return self.mass_scale != 1.0 or self.inertia_scale != 1.0 or self.com_shift != 0.0
-
-
-def perturbed_preset_toml(preset: str, p: Perturbation) -> str:
-    """A preset TOML (twin.model.geometry's format, body frame) of `preset` with `p`'s mass changes."""
-    from twin.model.geometry import load_preset
-
-    pre = load_preset(preset)
-    m = pre.mass
-    geo = pre.geometry
-    com = np.array(m.com, dtype=float) + np.array([0.0, 0.0, p.com_shift])
-    inertia = np.asarray(m.inertia, dtype=float) * p.mass_scale * p.inertia_scale
-    lines = [f'name = "{pre.name}-perturbed"',
-             f'description = "{pre.name} with mass x{p.mass_scale:g}, inertia x{p.inertia_scale:g}, '
-             f'centre of mass {p.com_shift:+g} m along the rod (bridge.dry_run.Perturbation)"',
-             f'source = "perturbed from {pre.name}"', "", "[geometry]"]
-    lines += [f"{f.name} = {float(getattr(geo, f.name))!r}" for f in dataclasses.fields(geo)]
-    lines += ["", "[mass]", 'frame = "body"', f"mass = {float(m.mass) * p.mass_scale!r}",
-              f"com = [{', '.join(repr(float(v)) for v in com)}]",
-              f"inertia = [{', '.join(repr(float(v)) for v in _inertia_six(inertia))}]", ""]
-    return "\n".join(lines)
-
-
-def _inertia_six(inertia: np.ndarray) -> list[float]:
-    i = np.asarray(inertia, dtype=float)
-    if i.shape == (3, 3):
-        return [i[0, 0], i[1, 1], i[2, 2], i[0, 1], i[0, 2], i[1, 2]]
-    return list(i.reshape(-1))
-
-
-@dataclass(frozen=True)
 class DryRunConfig:
     gait: GaitConfig = field(default_factory=GaitConfig)
     rate: int = 125  # Hz: 125 (UR10 CB3) or 500 (e-Series)
@@ -114,8 +62,9 @@ class DryRunConfig:
     max_time: float | None = None  # s of simulated time; None: from the number of steps
     faults: Faults = field(default_factory=Faults)
     predict: bool = True  # run the model's gait prediction for the summary
-    # the world's differences from the nominal object the controller is configured with (robustness studies)
-    perturbation: Perturbation = field(default_factory=Perturbation)
+    # the twin's world when it differs from `scene`, the nominal object that the controller and the prediction
+    # are told (robustness studies, bridge.sweep.perturbation); its ab is used as given. None: `scene`
+    world: SceneConfig | None = None
 
 
 class LinkFailure:
@@ -213,9 +162,8 @@ class TruthLog:
 
 def default_start(gait: GaitConfig, expected: float | None = None) -> tuple[float, float]:
     """A' at the start, so that the walk is centred in front of the robot (the default workcell stands the arm
-    at y = -0.9 m, facing +y): start half the expected walk behind the origin along the heading. `expected`:
-    the walk's length, m (the model's prediction of this gait, when there is one); None: about 11 mm a step,
-    the default gait's at the row-1 amplitude."""
+    at y = -0.9 m, facing +y): start half the expected walk behind the origin along the heading. `expected`: the
+    walk's length, m (the model's prediction, when there is one); None: about 11 mm a step (the default gait's)."""
     if expected is None or not math.isfinite(expected):
         expected = min(0.011 * gait.steps, 1.1)  # m
     return (-0.5 * expected * math.cos(gait.heading), -0.5 * expected * math.sin(gait.heading))
@@ -266,14 +214,14 @@ def run_dry(cfg: DryRunConfig, out: str | Path, *, progress: bool = True, gui: b
             video: str | Path | None = None, plots: bool = True) -> DryRunResult:
     """Run the dry run and write the run folder `out` (see the module docstring); `video`: an .mp4 or .gif
     rendered headless; `plots`: the run folder's PNGs."""
+    from twin.runs.summary import summarize
+
     gait = cfg.gait
     if cfg.rate not in RATES:
         raise ValueError(f"--rate must be 125 (CB3) or 500 (e-Series) Hz, got {cfg.rate!r}")
     period = RATES[cfg.rate]
-    pert = cfg.perturbation
-    # the controller and the prediction are told the nominal object; the scene is built with the perturbation
     nominal = dataclasses.replace(cfg.scene, ab=gait.ab, gui=gui or cfg.scene.gui)
-    scene_cfg = dataclasses.replace(nominal, ab=gait.ab + pert.ab_offset, damping=nominal.damping * pert.damping_scale)
+    scene_cfg = nominal if cfg.world is None else dataclasses.replace(cfg.world, gui=nominal.gui)
     rod_d = __import__("twin.model.geometry", fromlist=["load_preset"]).load_preset(nominal.preset).geometry.rod_diameter
     workcell = Workcell(base_position=scene_cfg.arm_base_position, base_yaw=scene_cfg.arm_base_yaw,
                         tcp_offset=(0.0, 0.0, scene_cfg.cage_standoff),
@@ -285,35 +233,13 @@ def run_dry(cfg: DryRunConfig, out: str | Path, *, progress: bool = True, gui: b
     if cfg.predict and gait.kind == "regulated" and gait.start == "hand":
         from twin.model.prediction import predict
 
-        # the model is translation-invariant: predict from the origin, then place the walk
+        # before the scene, so that the walk is centred on its predicted length (the model is invariant under
+        # horizontal translation: predicted from the origin, then placed)
         prediction = predict(gait, preset=nominal.preset, damping=nominal.damping, start_xy=(0.0, 0.0))
-    if cfg.start_xy is not None:
-        start_xy = tuple(cfg.start_xy)
-    else:
-        start_xy = default_start(gait, prediction.displacement if prediction is not None else None)
+    start_xy = tuple(cfg.start_xy) if cfg.start_xy is not None else default_start(
+        gait, prediction.displacement if prediction is not None else None)
     if prediction is not None:
         prediction = prediction.translated(start_xy)
-    tmp_preset = None
-    if pert.changes_mass:
-        import tempfile
-
-        tmp_preset = tempfile.TemporaryDirectory(prefix="rockwalk-preset-")
-        path = Path(tmp_preset.name) / "object.toml"
-        path.write_text(perturbed_preset_toml(nominal.preset, pert))
-        scene_cfg = dataclasses.replace(scene_cfg, preset=str(path))
-    try:
-        return _run_dry(cfg, out, gait, period, scene_cfg, nominal, ccfg, prediction, start_xy, wall0,
-                        progress=progress, video=video, plots=plots)
-    finally:
-        if tmp_preset is not None:
-            tmp_preset.cleanup()
-
-
-def _run_dry(cfg: DryRunConfig, out, gait: GaitConfig, period: float, scene_cfg: SceneConfig,
-             nominal: SceneConfig, ccfg: ControllerConfig, prediction, start_xy, wall0: float, *, progress: bool,
-             video, plots: bool) -> DryRunResult:
-    from twin.runs.summary import summarize
-
     with Scene(scene_cfg) as scene:
         phi0 = gait.rock if gait.start == "hand" else 0.0
         apex0 = np.array([start_xy[0], start_xy[1], gait.hee + scene.rim_floor_offset])
@@ -344,8 +270,9 @@ def _run_dry(cfg: DryRunConfig, out, gait: GaitConfig, period: float, scene_cfg:
         config_dict = {"kind": "dry-run", "rate_hz": cfg.rate, "seed": cfg.seed, "start_xy": list(start_xy),
                        "release_after_s": cfg.release_after, "gait": dataclasses.asdict(gait),
                        "scene": dataclasses.asdict(nominal), "imu": dataclasses.asdict(imu_cfg),
-                       "faults": dataclasses.asdict(cfg.faults), "perturbation": dataclasses.asdict(cfg.perturbation),
-                       "predict": cfg.predict}
+                       "faults": dataclasses.asdict(cfg.faults)}
+        if cfg.world is not None:
+            config_dict["world"] = dataclasses.asdict(scene_cfg)  # what the twin was built with
         writer = RunWriter(out, config_dict)
         bar = None
         if progress:
@@ -402,5 +329,4 @@ def _run_dry(cfg: DryRunConfig, out, gait: GaitConfig, period: float, scene_cfg:
     return DryRunResult(out=Path(out), controller=result, summary=summary, wall_s=wall, sim_s=sim_s)
 
 
-__all__ = ["DryRunConfig", "DryRunResult", "Faults", "Perturbation", "World", "default_start",
-           "perturbed_preset_toml", "run_dry"]
+__all__ = ["DryRunConfig", "DryRunResult", "Faults", "World", "run_dry"]

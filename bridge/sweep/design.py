@@ -22,7 +22,7 @@ A sweep file (TOML; SI units and radians, like every configuration file of the p
     seed = [0, 1]           #   from {lo, hi} ranges / lists with `draw_seed`
     damping_scale = [0.8, 1.2]
 
-Perturbation keys (bridge.dry_run.Perturbation and the simulated IMU): `seed` (the IMU's noise seed),
+Perturbation keys (bridge.sweep.perturbation.Perturbation and the simulated IMU): `seed` (the IMU's noise seed),
 `damping_scale`, `ab_offset` (m), `mass_scale`, `inertia_scale`, `com_shift` (m), `imu_read_jitter` (s: each
 IMU poll late by up to this, so the zero-velocity events jitter), `imu_latency` (s added to the IMU's transport
 latency).
@@ -215,7 +215,7 @@ def cases(perturbations: dict) -> list[dict]:
 
 
 def check_case(c: dict) -> None:
-    from bridge.dry_run import Perturbation
+    from bridge.sweep.perturbation import Perturbation
 
     s = c["seed"]
     if isinstance(s, bool) or not isinstance(s, int) or not 0 <= s < 2**31:

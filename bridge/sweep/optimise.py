@@ -128,12 +128,21 @@ def robust_value(rows: list[dict], quantile: float) -> tuple[float, int]:
 
 
 # ---- stage 1: the model ------------------------------------------------------------------------------------
+#: the share of the tool speed cap a screened gait's relocation may take at its peak (what the controller plans
+#: moves for: twin.control's speed margin); beyond it the twin's controller would stretch the move (slower steps
+#: than the model, which knows no caps, predicts)
+SCREEN_CAP_SHARE = 0.85
+
+
 def predict_point(args: tuple) -> dict:
-    """A Dask task: the model's prediction of a gait (dict), nominal object; predicted speed and amplitude."""
+    """A Dask task: the model's prediction of a gait (dict) on the nominal object: predicted speed and
+    amplitude, and the relocation's peak apex speed (minimum jerk: 1.875 x its arc rho * Delta / duration, the
+    steady gait's Delta and arrival) against SCREEN_CAP_SHARE of the gait's tool speed cap. `ok`: all steps
+    walked, the amplitude held within `tol` and the move within the cap."""
     gait_dict, preset, damping, max_steps, tol = args
     from twin.config import from_dict
     from twin.model.gait import GaitConfig
-    from twin.model.prediction import predict
+    from twin.model.prediction import model_for, predict
 
     gd = {k: v for k, v in gait_dict.items() if not (k == "goal" and v is None)}
     gait = from_dict(GaitConfig, gd, where="gait")
@@ -145,9 +154,28 @@ def predict_point(args: tuple) -> dict:
     m, sd = s["predicted_amplitude_deg_mean"], s["predicted_amplitude_deg_sd"]
     held = (math.isfinite(m) and abs(m - math.degrees(gait.rock)) <= math.degrees(tol)
             and sd <= math.degrees(tol))
-    ok = held and s["stopped_because"] == "steps"
+    sm = s["step_map"]
+    rho = model_for(gait, preset, damping).kin.rho(sm["arrival_rad"], gait.hee)
+    peak = 1.875 * rho * abs(sm["delta_rad"]) / gait.move.duration
+    within = peak <= SCREEN_CAP_SHARE * gait.tcp_speed_max
+    ok = held and within and s["stopped_because"] == "steps"
+    message = "" if within else f"move peak {peak:.2f} m/s over {SCREEN_CAP_SHARE:g} x the {gait.tcp_speed_max:g} m/s cap"
     return {"ok": bool(ok), "speed_cm_s": s["predicted_speed_cm_s"], "amplitude_deg_mean": m,
-            "amplitude_deg_sd": sd, "stopped_because": s["stopped_because"], "message": ""}
+            "amplitude_deg_sd": sd, "stopped_because": s["stopped_because"], "peak_apex_speed": peak,
+            "cap": SCREEN_CAP_SHARE * gait.tcp_speed_max, "message": message}
+
+
+def screen_constraints(r: dict, rock: float, tol: float) -> dict[str, float]:
+    """A screened gait's constraints (feasible: each <= 0): the amplitude's mean error and spread beyond the
+    tolerance (deg), the move's peak over its share of the cap (m/s), the walk stopped early (1)."""
+    if "peak_apex_speed" not in r:
+        return {"amplitude": 1.0, "spread": 1.0, "cap": 1.0, "stopped": 1.0}
+    m, sd = r["amplitude_deg_mean"], r["amplitude_deg_sd"]
+    err = abs(m - math.degrees(rock)) - math.degrees(tol) if math.isfinite(m) else 90.0
+    spread = sd - math.degrees(tol) if math.isfinite(sd) else 90.0
+    cap = r["peak_apex_speed"] - r["cap"]
+    return {"amplitude": float(err), "spread": float(spread), "cap": float(cap),
+            "stopped": 0.0 if r["stopped_because"] == "steps" else 1.0}
 
 
 # ---- the optimiser --------------------------------------------------------------------------------------
@@ -181,7 +209,7 @@ class Optimiser:
         study = optuna.create_study(direction="maximize", sampler=sampler)
         for d in done:
             study.add_trial(optuna.trial.create_trial(params=d["params"], distributions=self.dists,
-                                                      value=d["value"]))
+                                                      value=d["speed_cm_s"], constraints=d["constraints"]))
         batch = max(1, 2 * self.engine.workers)
         bar = None
         if self.progress and len(done) < cfg.screen:
@@ -200,8 +228,11 @@ class Optimiser:
                                   cfg.amplitude_tolerance))
                 for t, r in zip(trials, self.engine.map(predict_point, items)):
                     value = r["speed_cm_s"] if r["ok"] else 0.0
-                    study.tell(t, value)
-                    d = {"params": t.params, "value": value, **r}
+                    cons = screen_constraints(r, t.params.get("rock", cfg.gait.rock), cfg.amplitude_tolerance)
+                    for name, c in cons.items():  # feasible: <= 0; TPE learns where the infeasible gaits are
+                        t.set_constraint(name, c)
+                    study.tell(t, r["speed_cm_s"] if math.isfinite(r["speed_cm_s"]) else 0.0)
+                    d = {"params": t.params, "value": value, "constraints": cons, **r}
                     done.append(d)
                     fh.write(json.dumps(d) + "\n")
                     fh.flush()
@@ -218,7 +249,7 @@ class Optimiser:
         gait, scene, rate = trial_gait(self.cfg.gait, params, steps)
         gd = dataclasses.asdict(gait)
         return [RunSpec(run_id=f"{prefix}{number:04d}-c{j:02d}", point=number, case=j, params=dict(params),
-                        case_values=dict(c), gait=gd, scene=scene, rate=rate, predict=False,
+                        case_values=dict(c), gait=gd, scene=scene, rate=rate, predict=True,
                         amplitude_tolerance=self.cfg.amplitude_tolerance) for j, c in enumerate(cases)]
 
     def _trials_from_rows(self) -> dict[int, dict]:

@@ -2,7 +2,8 @@
 
 - `speed_map.png`: each point of the design at (x, y) = two of its parameters, coloured by its robust speed
   (the worst case over the perturbation cases of the good runs); a point with any bad case (fall, amplitude
-  not held, stopped early, failed) is drawn hollow, so the map shows where speed is safe;
+  not held, stopped early, failed) is drawn hollow, so the map shows where speed is safe; every point is labelled
+  with its worst-case speed;
 - `fall_map.png`: the same points coloured by the fraction of their cases that fell (0 white .. 1 red), with
   invalid points (refused before any motion: out of reach, no regulation) marked x.
 
@@ -101,7 +102,11 @@ def plot_sweep(folder: str | Path, x: str | None = None, y: str | None = None) -
                     ax.scatter(*zip(*[(a, b) for a, b, _ in bad_pts]), s=90, facecolors="none", edgecolors="0.4",
                                label="a case fell, lost its amplitude or stopped")
                     ax.legend(loc="best", fontsize=8)
-                ax.set_title("speed: worst case over the perturbations")
+                for a, b, sp in good_pts + bad_pts:  # each point's worst-case speed, cm/s
+                    if not math.isnan(sp):
+                        ax.annotate(f"{sp:.2f}", (a, b), textcoords="offset points", xytext=(0, 9), ha="center",
+                                    fontsize=7)
+                ax.set_title("speed (cm/s): worst case over the perturbations")
             else:
                 sc = ax.scatter(X, Y, c=[p["fall_fraction"] for p in pts.values()], cmap="Reds", vmin=0, vmax=1,
                                 s=90, edgecolors="k")

@@ -44,9 +44,11 @@ def amplitude_held(summary: dict, commanded: float, tolerance: float) -> bool:
     return abs(m - math.degrees(commanded)) <= tol and sd <= tol
 
 
-def dry_run_config(spec: RunSpec):
-    """The bridge.dry_run.DryRunConfig of a spec."""
-    from bridge.dry_run import DryRunConfig, Perturbation
+def dry_run_config(spec: RunSpec, folder: str | Path | None = None):
+    """The bridge.dry_run.DryRunConfig of a spec; `folder`: where a mass perturbation's preset file goes (it must
+    outlive the run)."""
+    from bridge.dry_run import DryRunConfig
+    from bridge.sweep.perturbation import Perturbation, world_scene
     from twin.config import from_dict
     from twin.model.gait import GaitConfig
     from twin.sim.imu import SimImuConfig
@@ -63,8 +65,9 @@ def dry_run_config(spec: RunSpec):
                               latency=base_imu.latency + float(c.get("imu_latency", 0.0)))
     pert = Perturbation(**{k: c[k] for k in ("damping_scale", "ab_offset", "mass_scale", "inertia_scale",
                                              "com_shift") if k in c})
+    world = None if pert.neutral else world_scene(dataclasses.replace(scene, ab=gait.ab), gait.ab, pert, folder)
     return DryRunConfig(gait=gait, rate=spec.rate, scene=scene, imu=imu, seed=int(c.get("seed", 0)),
-                        perturbation=pert, predict=spec.predict)
+                        predict=spec.predict, world=world)
 
 
 def execute(spec: RunSpec, run_dir: str | Path | None = None) -> dict:
@@ -73,21 +76,18 @@ def execute(spec: RunSpec, run_dir: str | Path | None = None) -> dict:
 
     t0 = time.perf_counter()
     row = {"status": "ok", "message": "", "worker": f"{socket.gethostname()}:{os.getpid()}"}
-    try:
-        cfg = dry_run_config(spec)
-        if run_dir is None:
-            with tempfile.TemporaryDirectory(prefix="rockwalk-sweep-") as tmp:
-                res = run_dry(cfg, Path(tmp) / "run", progress=False, plots=False)
-        else:
-            res = run_dry(cfg, run_dir, progress=False, plots=False)
-    except ValueError as e:
-        row.update(status="invalid", message=str(e).splitlines()[0][:300])
-        row["wall_s"] = time.perf_counter() - t0
-        return row
+    with tempfile.TemporaryDirectory(prefix="rockwalk-sweep-") as tmp:
+        try:
+            cfg = dry_run_config(spec, tmp)
+            res = run_dry(cfg, Path(run_dir) if run_dir is not None else Path(tmp) / "run", progress=False,
+                          plots=False)
+        except ValueError as e:
+            row.update(status="invalid", message=str(e).splitlines()[0][:300])
+            row["wall_s"] = time.perf_counter() - t0
+            return row
     s = res.summary
     for k in SUMMARY_KEYS:
-        v = s.get(k)
-        row[k] = v
+        row[k] = s.get(k)
     row["amplitude_held"] = amplitude_held(s, cfg.gait.rock, spec.amplitude_tolerance)
     row["message"] = (s.get("message") or "")[:300]
     row["wall_s"] = time.perf_counter() - t0

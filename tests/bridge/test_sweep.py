@@ -1,0 +1,151 @@
+"""The sweep's pieces without a cluster: the sweep file and its runs, the output folder (resume, refusal of
+another sweep's folder, a torn last line), the perturbed world, the robust objective, gait files written back.
+The engine on a real Dask cluster: tests/bridge/test_sweep_engine.py."""
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import numpy as np
+import pytest
+
+from bridge.sweep.design import RunSpec, specs, sweep_from_dict
+from bridge.sweep.optimise import draw_cases, robust_value
+from bridge.sweep.perturbation import Perturbation, world_scene
+from bridge.sweep.store import RESULTS, ResultStore, good, read_results
+from twin.model.gait import dump_gait, gait_names, load_gait
+from twin.model.geometry import load_preset, load_preset_file
+from twin.sim.scene_config import SceneConfig
+
+
+def _cfg(**over):
+    raw = {"sweep": {"gait": "default", "steps": 2}, "parameters": {"rock": [0.2, 0.25], "move.timing": [0.0, 0.1,
+                                                                                                       0.2]},
+           "perturbations": {"seed": [0, 1]}}
+    for k, v in over.items():
+        raw[k] = v
+    return sweep_from_dict(raw)
+
+
+def test_grid_is_every_combination_under_every_case_with_stable_ids():
+    runs = specs(_cfg())
+    assert len(runs) == 2 * 3 * 2
+    assert len({r.run_id for r in runs}) == len(runs)
+    combos = {(r.params["rock"], r.params["move.timing"], r.case_values["seed"]) for r in runs}
+    assert len(combos) == 12
+    r = next(r for r in runs if r.params == {"rock": 0.25, "move.timing": 0.1} and r.case_values["seed"] == 1)
+    assert r.gait["rock"] == 0.25 and r.gait["move"]["timing"] == 0.1 and r.gait["steps"] == 2
+    assert [s.run_id for s in specs(_cfg())] == [s.run_id for s in runs]  # the same file, the same runs
+    assert RunSpec.from_dict(r.to_dict()) == r
+
+
+def test_random_design_is_reproducible_and_within_its_ranges():
+    par = {"rock": {"lo": 0.2, "hi": 0.3}, "move.path": ["arc", "chord"]}
+    a = specs(_cfg(sweep={"gait": "default", "design": "random", "samples": 5, "seed": 3}, parameters=par))
+    b = specs(_cfg(sweep={"gait": "default", "design": "random", "samples": 5, "seed": 3}, parameters=par))
+    c = specs(_cfg(sweep={"gait": "default", "design": "random", "samples": 5, "seed": 4}, parameters=par))
+    assert [r.params for r in a] == [r.params for r in b] != [r.params for r in c]
+    assert all(0.2 <= r.params["rock"] <= 0.3 for r in a)
+
+
+def test_digest_follows_what_the_run_runs_with():
+    runs = specs(_cfg())
+    other = specs(_cfg(sweep={"gait": "default", "steps": 4}))
+    assert all(a.run_id == b.run_id and a.digest != b.digest for a, b in zip(runs, other))
+
+
+@pytest.mark.parametrize("raw, words", [
+    ({"parameters": {"rockk": [0.2]}}, "no field 'rockk'"),
+    ({"parameters": {"move.speed": [1.0]}}, "no field 'speed'"),
+    ({"parameters": {"scene.dampingg": [0.1]}}, "SceneConfig has no field"),
+    ({"parameters": {"rock": 0.2}}, "non-empty list"),
+    ({"perturbations": {"mass": [1.0]}}, "unknown key"),
+    ({"perturbations": {"damping_scale": [-1.0]}}, "damping_scale"),
+    ({"sweep": {"timeout": 0.0}}, "timeout"),
+    ({"sweep": {"design": "latin"}}, "design"),
+    ({"table": {}}, "unknown table"),
+])
+def test_bad_sweep_files_are_refused_naming_the_key(raw, words):
+    with pytest.raises(ValueError, match=words):
+        sweep_from_dict(raw)
+
+
+def _row(spec, speed=1.0):
+    return {"status": "ok", "speed_cm_s": speed, "fell": False, "amplitude_held": True, "stopped_because": "steps",
+            "steps": 2, "wall_s": 1.0}
+
+
+def test_store_resumes_with_the_runs_it_has_no_row_for(tmp_path):
+    cfg = _cfg()
+    runs = specs(cfg)
+    out = tmp_path / "sw"
+    with ResultStore(out, {"kind": "sweep"}, runs, list(cfg.parameters)) as st:
+        for s in runs[:5]:
+            st.record(s, 1, _row(s))
+    with ResultStore(out, {"kind": "sweep"}, runs, list(cfg.parameters)) as st:
+        assert [s.run_id for s in st.pending()] == [s.run_id for s in runs[5:]]
+    rows = read_results(out)
+    assert [r["run_id"] for r in rows] == [s.run_id for s in runs[:5]]
+    assert rows[0]["param.rock"] == 0.2 and rows[0]["fell"] is False and good(rows[0])
+
+
+def test_store_drops_a_torn_last_line_and_refuses_another_sweep(tmp_path):
+    cfg = _cfg()
+    runs = specs(cfg)
+    out = tmp_path / "sw"
+    with ResultStore(out, {"kind": "sweep"}, runs, list(cfg.parameters)) as st:
+        for s in runs[:2]:
+            st.record(s, 1, _row(s))
+    path = out / RESULTS
+    path.write_text(path.read_text() + "p0002-c00,2,0,ok,1,0.2")  # the machine went down mid-write
+    with ResultStore(out, {"kind": "sweep"}, runs, list(cfg.parameters)) as st:
+        assert len(st.rows) == 2 and len(st.pending()) == len(runs) - 2
+    assert path.read_text().endswith("\n")
+    other = specs(_cfg(sweep={"gait": "default", "steps": 4}))
+    with pytest.raises(ValueError, match="different sweep"):
+        ResultStore(out, {"kind": "sweep"}, other, list(cfg.parameters))
+
+
+def test_perturbed_world_has_the_asked_mass_properties(tmp_path):
+    nominal = SceneConfig()
+    p = Perturbation(damping_scale=1.2, ab_offset=-0.02, mass_scale=1.1, inertia_scale=0.9, com_shift=0.015)
+    w = world_scene(nominal, 1.35, p, tmp_path)
+    assert w.ab == pytest.approx(1.33) and w.damping == pytest.approx(1.2 * nominal.damping)
+    a, b = load_preset(nominal.preset), load_preset_file(w.preset)
+    assert b.geometry == a.geometry
+    assert b.mass.mass == pytest.approx(1.1 * a.mass.mass)
+    np.testing.assert_allclose(b.mass.inertia_matrix, 0.99 * a.mass.inertia_matrix, rtol=1e-12)
+    moved = b.mass.com_vec - a.mass.com_vec  # along the rod, towards the apex
+    np.testing.assert_allclose(moved, 0.015 * a.geometry.rod_direction, atol=1e-12)
+    assert world_scene(nominal, 1.35, Perturbation(), None) == dataclasses.replace(nominal, ab=1.35)
+    with pytest.raises(ValueError, match="folder"):
+        world_scene(nominal, 1.35, Perturbation(mass_scale=1.1), None)
+    with pytest.raises(ValueError, match="mass_scale"):
+        Perturbation(mass_scale=0.0)
+
+
+def test_robust_value_is_the_worst_case_with_bad_cases_at_zero():
+    rows = [{"status": "ok", "speed_cm_s": s, "fell": False, "amplitude_held": True, "stopped_because": "steps"}
+            for s in (2.0, 1.5, 3.0)]
+    assert robust_value(rows, 0.0) == (1.5, 0)
+    assert robust_value(rows, 0.5) == (2.0, 0)
+    rows[2] = dict(rows[2], fell=True)
+    assert robust_value(rows, 0.0) == (0.0, 1)
+
+
+def test_drawn_cases_start_nominal_and_differ_by_seed():
+    a, b = draw_cases(3, 0, 100), draw_cases(3, 1, 200)
+    assert a[0]["damping_scale"] == 1.0 and a[0]["mass_scale"] == 1.0 and a[0]["seed"] == 100
+    assert [c["seed"] for c in b] == [200, 201, 202]
+    assert a[1]["damping_scale"] != b[1]["damping_scale"]
+
+
+@pytest.mark.parametrize("name", gait_names())
+def test_gait_written_back_loads_equal(tmp_path, name):
+    g = load_gait(name)
+    g2 = g.with_(rock=0.3, move=dataclasses.replace(g.move, timing=0.123456789))
+    path = tmp_path / "g.toml"
+    path.write_text(dump_gait(g2, "a header\nof two lines"))
+    assert load_gait(path) == g2
+    assert path.read_text().startswith("# a header\n# of two lines\n")
+    assert f"# {math.degrees(0.3):.3f} deg" in path.read_text()
