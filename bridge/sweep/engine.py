@@ -35,7 +35,7 @@ def _ensure_importable() -> None:
 class Engine:
     """A Dask client on an embedded local cluster or an existing one (module docstring)."""
 
-    def __init__(self, address: str | None = None, workers: int | None = None):
+    def __init__(self, address: str | None = None, workers: int | None = None, connect_timeout: float = 20.0):
         from dask.distributed import Client, LocalCluster
 
         self.address = address
@@ -47,7 +47,11 @@ class Engine:
                                         dashboard_address=None, silence_logs=logging.ERROR)
             self.client = Client(self.cluster)
         else:
-            self.client = Client(address, timeout=30)
+            try:
+                self.client = Client(address, timeout=connect_timeout)
+            except OSError as e:  # distributed raises a bare OSError on a timeout
+                raise ConnectionError(f"--address {address}: no Dask scheduler answered within "
+                                      f"{connect_timeout:g} s ({e})") from None
         self.workers = len(self.client.scheduler_info().get("workers", {})) or (workers or 1)
 
     def close(self) -> None:

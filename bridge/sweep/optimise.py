@@ -7,8 +7,11 @@ the trial's value is a low quantile (`quantile`, 0 = the worst case) of the case
 0 cm/s, and its constraint is the number of bad cases (feasible = 0; Optuna's TPE prefers feasible trials).
 
 Stages. (1) optional screen: `screen` gaits drawn by a TPE study over the model's prediction
-(twin.model.prediction: the 3D model walked by the same rule, no estimator, no speed caps), which is fast;
-its best `seeds` (predicted to hold the amplitude) are queued first in the twin study. (2) the twin study:
+(twin.model.prediction: the 3D model walked by the same rule, no estimator, no speed caps: the relocation's
+peak apex speed is checked against the tool cap instead, `predict_point`), a few seconds a gait; the amplitude
+error, its spread and the cap are the study's constraints; its best `seeds` (predicted to hold the amplitude
+within the cap) are queued first in the twin study. The model is optimistic away from the default gait
+(docs/sweep.md: at 28 deg it predicts 4.3 cm/s, the twin falls in its first steps), so the twin decides. (2) the twin study:
 `budget` dry runs in all (trials x cases), a batch of trials at a time on the Dask cluster. (3) confirmation:
 the best feasible gait walks `confirm_steps` steps under fresh cases (IMU seeds and draws not used in the
 optimisation), and is written as a gait TOML (`best.toml`) that `rockwalk sim --gait` takes.
@@ -118,6 +121,25 @@ def check_space(gait, space: dict) -> None:
 def trial_gait(base, params: dict, steps: int):
     gait, scene, rate = apply_params(base, params)
     return gait.with_(steps=steps), scene, rate
+
+
+def violation(row: dict, rock: float, steps: int, tol: float) -> float:
+    """How far a run is from good (bridge.sweep.store.good), 0 if it is good, > 0 if not: the amplitude's mean
+    error and spread beyond the tolerance (deg), 10 for a fall, 10 x the share of the steps not walked, 10 for a
+    run that failed or hung. The optimiser's constraint (the sum over its cases): it tells the sampler how near
+    an infeasible trial came, not only that it failed."""
+    if good(row):
+        return 0.0
+    if row.get("status") != "ok":
+        return 30.0
+    v = 0.0
+    m, sd = row.get("amplitude_deg_mean"), row.get("amplitude_deg_sd")
+    tol_deg = math.degrees(tol)
+    v += max(0.0, abs(m - math.degrees(rock)) - tol_deg) if m is not None and math.isfinite(m) else 10.0
+    v += max(0.0, sd - tol_deg) if sd is not None and math.isfinite(sd) else 10.0
+    v += 10.0 if row.get("fell") is not False else 0.0
+    v += 10.0 * max(0.0, 1.0 - float(row.get("steps") or 0) / max(steps, 1))
+    return max(v, 1e-3)
 
 
 def robust_value(rows: list[dict], quantile: float) -> tuple[float, int]:
@@ -262,7 +284,7 @@ class Optimiser:
                 continue  # interrupted trial: redone
             params = {k[6:]: v for k, v in rs[0].items() if k.startswith("param.")}
             value, bad = robust_value(rs, self.cfg.quantile)
-            out[n] = {"params": params, "value": value, "bad": bad, "rows": rs}
+            out[n] = {"params": params, "value": value, "bad": bad, "rows": rs, "violation": self._violation(params, rs)}
         return out
 
     def study(self, seeds: list[dict]) -> dict:
@@ -279,7 +301,7 @@ class Optimiser:
             params = {name: t["params"][name] for name in self.names}
             study.add_trial(optuna.trial.create_trial(params=params, distributions=self.dists, value=t["value"],
                                                       user_attrs={"bad": t["bad"], "number": n},
-                                                      constraints={"bad_cases": float(t["bad"])}))
+                                                      constraints={"violation": t["violation"]}))
         done_params = [t["params"] for t in trials.values()]
         for p in seeds:
             if not any(all(abs(float(p[n]) - float(d[n])) < 1e-12 if isinstance(p[n], float) else p[n] == d[n]
@@ -304,13 +326,18 @@ class Optimiser:
                 rs = [self.store.rows[s.run_id] for s in run_specs if s.point == n]
                 value, bad = robust_value(rs, cfg.quantile)
                 t.set_user_attr("bad", bad)
-                t.set_constraint("bad_cases", float(bad))  # feasible: <= 0 (TPE samples near feasible trials)
+                viol = self._violation(t.params, rs)
+                t.set_constraint("violation", viol)  # feasible: <= 0 (TPE samples near feasible trials)
                 t.set_user_attr("number", n)
                 study.tell(t, value)
-                trials[n] = {"params": t.params, "value": value, "bad": bad, "rows": rs}
+                trials[n] = {"params": t.params, "value": value, "bad": bad, "rows": rs, "violation": viol}
                 self.log(f"trial {n}: {value:.2f} cm/s robust, {bad} bad case(s) of {k}: "
                          + ", ".join(f"{p} = {v:.4g}" for p, v in t.params.items()))
         return trials
+
+    def _violation(self, params: dict, rows: list[dict]) -> float:
+        rock = float(params.get("rock", self.cfg.gait.rock))
+        return float(sum(violation(r, rock, self.cfg.steps, self.cfg.amplitude_tolerance) for r in rows))
 
     def best(self, trials: dict[int, dict]) -> dict | None:
         feasible = [t for t in trials.values() if t["bad"] == 0]
@@ -336,4 +363,4 @@ class Optimiser:
 
 
 __all__ = ["DEFAULT_PERTURBATIONS", "DEFAULT_SPACE", "OptimiseConfig", "Optimiser", "check_space", "draw_cases",
-           "predict_point", "robust_value", "trial_gait"]
+           "predict_point", "robust_value", "trial_gait", "violation"]

@@ -149,3 +149,19 @@ def test_gait_written_back_loads_equal(tmp_path, name):
     assert load_gait(path) == g2
     assert path.read_text().startswith("# a header\n# of two lines\n")
     assert f"# {math.degrees(0.3):.3f} deg" in path.read_text()
+
+
+def test_violation_is_zero_only_for_a_good_run_and_grows_with_the_miss():
+    from bridge.sweep.optimise import violation
+
+    rock, tol = math.radians(14.0), math.radians(1.0)
+    ok = {"status": "ok", "speed_cm_s": 1.0, "fell": False, "amplitude_held": True, "stopped_because": "steps",
+          "steps": 16, "amplitude_deg_mean": 14.2, "amplitude_deg_sd": 0.5}
+    assert violation(ok, rock, 16, tol) == 0.0
+    off = dict(ok, amplitude_held=False, amplitude_deg_mean=16.0, amplitude_deg_sd=1.5)
+    assert violation(off, rock, 16, tol) == pytest.approx((2.0 - 1.0) + (1.5 - 1.0))
+    further = dict(off, amplitude_deg_mean=18.0)
+    assert violation(further, rock, 16, tol) > violation(off, rock, 16, tol)
+    fell = dict(ok, fell=True, stopped_because="fall", steps=4)
+    assert violation(fell, rock, 16, tol) == pytest.approx(10.0 + 10.0 * 12 / 16)
+    assert violation({"status": "hung"}, rock, 16, tol) > violation(fell, rock, 16, tol)
