@@ -160,12 +160,11 @@ class TruthLog:
         self.writer.event(kind, t, **data)
 
 
-def default_start(gait: GaitConfig, expected: float | None = None) -> tuple[float, float]:
+def default_start(gait: GaitConfig) -> tuple[float, float]:
     """A' at the start, so that the walk is centred in front of the robot (the default workcell stands the arm
-    at y = -0.9 m, facing +y): start half the expected walk behind the origin along the heading. `expected`: the
-    walk's length, m (the model's prediction, when there is one); None: about 11 mm a step (the default gait's)."""
-    if expected is None or not math.isfinite(expected):
-        expected = min(0.011 * gait.steps, 1.1)  # m
+    at y = -0.9 m, facing +y): start half the expected walk behind the origin along the heading."""
+    expected = 0.011 * gait.steps  # m: about 11 mm a step at the row-1 amplitude (the model's prediction)
+    expected = min(expected, 1.1)
     return (-0.5 * expected * math.cos(gait.heading), -0.5 * expected * math.sin(gait.heading))
 
 
@@ -222,6 +221,7 @@ def run_dry(cfg: DryRunConfig, out: str | Path, *, progress: bool = True, gui: b
     period = RATES[cfg.rate]
     nominal = dataclasses.replace(cfg.scene, ab=gait.ab, gui=gui or cfg.scene.gui)
     scene_cfg = nominal if cfg.world is None else dataclasses.replace(cfg.world, gui=nominal.gui)
+    start_xy = cfg.start_xy if cfg.start_xy is not None else default_start(gait)
     rod_d = __import__("twin.model.geometry", fromlist=["load_preset"]).load_preset(nominal.preset).geometry.rod_diameter
     workcell = Workcell(base_position=scene_cfg.arm_base_position, base_yaw=scene_cfg.arm_base_yaw,
                         tcp_offset=(0.0, 0.0, scene_cfg.cage_standoff),
@@ -230,16 +230,6 @@ def run_dry(cfg: DryRunConfig, out: str | Path, *, progress: bool = True, gui: b
                             preset=nominal.preset, damping=nominal.damping)
     wall0 = time.perf_counter()
     prediction = None
-    if cfg.predict and gait.kind == "regulated" and gait.start == "hand":
-        from twin.model.prediction import predict
-
-        # before the scene, so that the walk is centred on its predicted length (the model is invariant under
-        # horizontal translation: predicted from the origin, then placed)
-        prediction = predict(gait, preset=nominal.preset, damping=nominal.damping, start_xy=(0.0, 0.0))
-    start_xy = tuple(cfg.start_xy) if cfg.start_xy is not None else default_start(
-        gait, prediction.displacement if prediction is not None else None)
-    if prediction is not None:
-        prediction = prediction.translated(start_xy)
     with Scene(scene_cfg) as scene:
         phi0 = gait.rock if gait.start == "hand" else 0.0
         apex0 = np.array([start_xy[0], start_xy[1], gait.hee + scene.rim_floor_offset])
@@ -250,6 +240,10 @@ def run_dry(cfg: DryRunConfig, out: str | Path, *, progress: bool = True, gui: b
             hand.hold()
         if gait.goal is not None:
             _check_reachable(ccfg, scene, gait, start_xy, None)
+        if cfg.predict and gait.kind == "regulated" and gait.start == "hand":
+            from twin.model.prediction import predict
+
+            prediction = predict(gait, preset=nominal.preset, damping=nominal.damping, start_xy=start_xy)
         if gait.goal is None:
             _check_reachable(ccfg, scene, gait, start_xy, prediction)
         imu_cfg = dataclasses.replace(cfg.imu, seed=cfg.seed)

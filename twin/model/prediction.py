@@ -112,18 +112,6 @@ class PredictedGait:
     def speed(self) -> float:
         return self.displacement / self.duration if self.duration > 0 else 0.0
 
-    def translated(self, start_xy) -> "PredictedGait":
-        """The same gait started with A' at `start_xy` (the model is invariant under horizontal translation):
-        every apex, contact and trace point moved by start_xy minus this gait's start."""
-        import dataclasses
-
-        if not self.steps:
-            return self
-        d = np.array([float(start_xy[0]), float(start_xy[1]), 0.0]) - np.append(self.steps[0].apex[:2], 0.0)
-        steps = tuple(dataclasses.replace(s, apex=s.apex + d, contact=s.contact + d) for s in self.steps)
-        trace = self.apex_trace + d if len(self.apex_trace) else self.apex_trace
-        return dataclasses.replace(self, steps=steps, apex_trace=trace)
-
     def amplitudes(self) -> np.ndarray:
         return np.array([s.amplitude for s in self.steps])
 
