@@ -27,11 +27,23 @@ PyBullet backend shares), which sends STOP when servoing and no servo_j came for
 controller watchdog. If the host process dies, both stop and the controller's watchdog stops the arm.
 
 Time: `clock` is a twin.robot.clock.WallClock (the UR10 runs on wall time); the watchdog, the keepalive and the
-program start's deadline read it, and a controller given `robot.clock` paces on it.
+program start's deadline read it, and a controller given `robot.clock` paces on it. A test that ticks an
+emulator in lockstep with the client passes `clock=` (the emulator's time) instead, so that the watchdogs and
+the controller see the simulation's time, not the test's pauses.
+
+Holding while busy (`hold_grace`, default 0: off): a controller that holds the arm still (it sends the same
+target again and again) and then spends a while computing (the rock-and-walk controller plans a relocation's
+IK in tens of ms, on the wall clock) would otherwise trip the host watchdog (50 ms) and the program's STALE
+fault (40 ms) although nothing moves. With hold_grace > 0 the keepalive thread re-sends that unchanged target
+(a new counter, the same joints: the arm keeps holding) and feeds the host watchdog, for at most hold_grace s
+after the last servo_j. A stream whose target was changing (the arm moving) is never continued: when it
+stops, the watchdogs trip as before; and a host that is stopped or dead continues nothing (the keepalive is
+one of its threads): the program's STALE fault and the controller watchdog stop the arm.
 """
 from __future__ import annotations
 
 import threading
+import time
 from typing import Sequence
 
 from bridge.rtde import script as rs
@@ -81,6 +93,82 @@ def period_for_version(version: Sequence[int] | None) -> float:
     return CB3_PERIOD if major <= 3 else E_SERIES_PERIOD
 
 
+class LinkTiming:
+    """The servo stream's timing, host side (time.monotonic), while servoing:
+
+    t_host / stamp  each package's arrival time and the controller's own timestamp in it (the controller's clock:
+              an emulator's simulated time), which maps host times onto the controller's (`to_controller`)
+    arrival   the packages' arrival intervals (the loop's period as the host sees it)
+    response  from a package's arrival (sync() returned) to the servo_j answering it being sent
+    late      the package of period n+1 carries in LAST_COUNTER the counter the program read in period n+1: the
+              command answering package n if it came in time, else an older one (that command missed its
+              period: the program re-used the previous target). `late` counts such packages; `late_run` is the
+              longest run of them in a row (periods without a fresh command)
+    """
+
+    def __init__(self):
+        self.t_host: list[float] = []
+        self.stamp: list[float] = []
+        self.response: list[float] = []
+        self.late = 0
+        self.on_time = 0
+        self.late_run = 0
+        self._run = 0
+        self._t_pkg: float | None = None
+        self._answer: int | None = None  # the counter of the command answering the previous package
+
+    def on_package(self, t: float, timestamp: float, last_counter: int, servoing: bool) -> None:
+        if servoing:
+            self.t_host.append(t)
+            self.stamp.append(timestamp)
+            if self._answer is not None:
+                if last_counter < self._answer:
+                    self.late += 1
+                    self._run += 1
+                    self.late_run = max(self.late_run, self._run)
+                else:
+                    self.on_time += 1
+                    self._run = 0
+        self._t_pkg = t
+        self._answer = None
+
+    def on_servo(self, t: float, counter: int) -> None:
+        if self._answer is None and self._t_pkg is not None:
+            self.response.append(t - self._t_pkg)
+        self._answer = counter
+
+    def to_controller(self, t_host):
+        """Host time(s) -> the controller's timestamp: interpolated between the packages', beyond them advancing
+        as the host's clock (nan before any package)."""
+        import numpy as np
+
+        t = np.asarray(t_host, dtype=float)
+        if len(self.t_host) < 2:
+            return np.full(np.shape(t), np.nan)
+        th, st = np.asarray(self.t_host), np.asarray(self.stamp)
+        out = np.interp(t, th, st)
+        out = np.where(t > th[-1], st[-1] + (t - th[-1]), out)
+        return np.where(t < th[0], st[0] - (th[0] - t), out)
+
+    def figures(self) -> dict:
+        """p50 / p99 / max of the arrival interval, the controller's timestamp interval and the response, ms (the
+        intervals of consecutive servoing packages only); the late commands' count and fraction."""
+        import numpy as np
+
+        th, st = np.asarray(self.t_host), np.asarray(self.stamp)
+        dst = np.diff(st)
+        keep = dst < 0.5  # not across a pause in servoing (a move_j between two servo streams)
+        series = {"arrival": np.diff(th)[keep], "timestamp": dst[keep], "response": np.asarray(self.response)}
+        out: dict = {"packages": len(self.t_host)}
+        for name, a in series.items():
+            a = np.asarray(a, dtype=float) * 1e3
+            out[f"{name}_ms"] = ({"p50": float(np.percentile(a, 50)), "p99": float(np.percentile(a, 99)),
+                                  "max": float(a.max())} if a.size else None)
+        n = self.late + self.on_time
+        out.update(late=self.late, late_fraction=self.late / n if n else None, late_run=self.late_run)
+        return out
+
+
 class RtdeRobot(StreamingRobot):
     """The Robot interface over RTDE. See the module docstring."""
 
@@ -98,10 +186,12 @@ class RtdeRobot(StreamingRobot):
         stall_timeout: float | None = None,
         keepalive: bool = True,
         upload: bool = True,
-        script_config: rs.ServoScriptConfig | None = None,
+        script_config=None,  # rs.ServoScriptConfig, or a function of the period returning one
         lookahead_time: float = 0.1,
         gain: float = 300.0,
         kinematics=None,
+        clock=None,
+        hold_grace: float = 0.0,
     ):
         check_address_armed(host, armed)  # before any connection attempt
         check_servo_parameters(lookahead_time, gain)
@@ -116,7 +206,14 @@ class RtdeRobot(StreamingRobot):
         self._script_port = script_port
         if kinematics is not None:
             self.kinematics = kinematics
-        self.clock = WallClock()
+        self.clock = clock if clock is not None else WallClock()
+        if not (isinstance(hold_grace, (int, float)) and 0.0 <= hold_grace <= 2.0):
+            raise ValueError(f"hold_grace must be in [0, 2] s, got {hold_grace!r}")
+        self.hold_grace = float(hold_grace)
+        self._holding = False  # the last two servo_j targets were equal (the arm held still)
+        self._last_servo_t = 0.0
+        self.hold_refreshes = 0  # registers re-sent by the keepalive while the controller was busy holding
+        self.timing = LinkTiming()
         self._lock = threading.Lock()
         self._counter = 0
         self._mode = rs.MODE_IDLE
@@ -136,7 +233,11 @@ class RtdeRobot(StreamingRobot):
         try:
             self.period = float(period or period_for_version(self.client.controller_version))
             self._setup_filter(safety)
-            self.script_config = script_config or rs.ServoScriptConfig.for_period(self.period)
+            # the program's stopj decelerates as the safety config's stop() does (PyBulletRobot's ramp)
+            if callable(script_config):  # a factory of the controller's period (known once connected)
+                script_config = script_config(self.period)
+            self.script_config = script_config or rs.ServoScriptConfig.for_period(
+                self.period, stop_decel=float(self.filter.config.stop_decel))
             self.out_recipe = self.client.send_output_setup(list(OUTPUT_FIELDS), frequency=1.0 / self.period)
             self.in_recipe = self.client.send_input_setup(list(rs.INPUT_NAMES))
             self.client.start()
@@ -159,6 +260,11 @@ class RtdeRobot(StreamingRobot):
     def watchdog_trips(self) -> int:
         """Host watchdog trips so far (bridge.safety.HostWatchdog.trips)."""
         return self.filter.watchdog.trips
+
+    @property
+    def counter(self) -> int:
+        """The command counter of the last package sent (the program's COUNTER register)."""
+        return self._counter
 
     def _setup_filter(self, safety) -> None:
         if isinstance(safety, SafetyFilter):
@@ -221,6 +327,11 @@ class RtdeRobot(StreamingRobot):
                 with self._lock:
                     now = self.clock.now()
                     if self._mode == rs.MODE_SERVO:
+                        if (self._holding and now - self._last_servo_t <= self.hold_grace
+                                and now - self._last_send_t > KEEPALIVE_INTERVAL):
+                            self._send_locked(rs.MODE_SERVO, self._target)  # the same joints: still holding
+                            self.filter.watchdog.feed(now)
+                            self.hold_refreshes += 1
                         self.filter.watchdog.poll(now, self._stop_locked)
                     elif now - self._last_send_t > KEEPALIVE_INTERVAL:
                         self._send_locked(self._mode, self._target)
@@ -269,6 +380,8 @@ class RtdeRobot(StreamingRobot):
             raise
         st = self._to_state(pkg)
         self._state = st
+        self.timing.on_package(time.monotonic(), float(pkg["timestamp"]), int(pkg[rs.OUT_LAST_COUNTER_NAME]),
+                               self._mode == rs.MODE_SERVO)
         try:
             check_state(st)
         except RobotError:
@@ -303,9 +416,12 @@ class RtdeRobot(StreamingRobot):
             raise
         cmd = self.filter.filter(q, self._state)
         with self._lock:
+            self._holding = self.hold_grace > 0 and self._mode == rs.MODE_SERVO and cmd == self._target
             self._send_locked(rs.MODE_SERVO, cmd)
+            self.timing.on_servo(time.monotonic(), self._counter)
             self._target = cmd
-            self.filter.watchdog.feed(self.clock.now())
+            self._last_servo_t = self.clock.now()
+            self.filter.watchdog.feed(self._last_servo_t)
 
     def check_target(self, q: Sequence[float]) -> None:
         self.filter.check_target(q)

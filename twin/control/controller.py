@@ -40,6 +40,7 @@ import numpy as np
 from twin.control.config import ControllerConfig
 from twin.control.phases import FAULTS, ControllerResult, NullLog, Phase, RunLog, StopReason
 from twin.control.relocation import JointPathPlanner, Relocation, Unreachable
+from twin.estimation.heading import HeadingTracker
 from twin.estimation.estimator import EstimatorConfig, RockingEstimate, RockingEstimator
 from twin.estimation.mount import MountConfig
 from twin.estimation.zero_velocity import (ThresholdConfig, ThresholdTrigger, ZeroVelocityConfig, ZeroVelocityEvent,
@@ -123,6 +124,7 @@ class RockWalkController:
         self.est: RockingEstimate | None = None
         self.psi = 0.0  # tracked heading, rad
         self._psi_t: float | None = None
+        self.heading = HeadingTracker(self.estimator.r_bs) if cfg.heading_source == "imu" else None
         self.last_sample_host: float | None = None
         self.t_begin: float | None = None
         self.t_last_zero: float | None = None
@@ -252,6 +254,8 @@ class RockWalkController:
         self.t_begin = now
         phi0 = gait.rock if gait.start == "hand" else 0.0
         self.psi = self.kin.psi_for_lean(phi0, gait.hee, gait.heading)
+        if self.heading is not None:
+            self.heading.reference(self.psi)  # the fused heading's changes are followed from here
         self.apex_w = self._apex_from_hole(self.hole_world(self.tool_hold), self.psi, phi0)
         h = self.apex_height()
         if abs(h - gait.hee) > 0.02:
@@ -281,7 +285,15 @@ class RockWalkController:
                 self._on_zero(ev, now)
             return
         t_state = est.t_device if est.t_state is None else est.t_state
-        if self._psi_t is not None and not est.reset:
+        psi_m = None
+        if self.heading is not None:
+            try:
+                psi_m = self.heading.update(s.quat)
+            except ValueError:
+                psi_m = None
+        if psi_m is not None:
+            self.psi = psi_m
+        elif self._psi_t is not None and not est.reset:
             self.psi += est.psi_dot * (t_state - self._psi_t)
         self._psi_t = t_state
         self.est = est
@@ -316,7 +328,7 @@ class RockWalkController:
         est = self.est
         if est is None:
             return
-        if self.phase in (Phase.WALK, Phase.SWING_UP) and not self._moving(now - sup.after_move):
+        if self.phase in (Phase.WALK, Phase.SWING_UP) and not self._moved_within(now - sup.after_move, now):
             # not during a relocation (and `after_move` after it): the fused orientation the estimator reads is
             # off by the apex's acceleration then (the BNO055 takes it for tilt), and the fixed-apex model too
             if abs(est.theta - self.theta_eq) > sup.tilt_margin or abs(est.phi) > sup.phi_max:
@@ -331,6 +343,12 @@ class RockWalkController:
                 return
         if self.phase is Phase.HOLD and now - self.t_begin > sup.release_timeout:
             self._stop(StopReason.RELEASE_TIMEOUT, f"no release within {sup.release_timeout} s")
+
+    def _moved_within(self, t0: float, t1: float) -> bool:
+        """A relocation ran (as the arm executes it: until the lag after its end) at some time in [t0, t1]."""
+        if self.move is not None and self.move.t_start <= t1 and self.move.t_end + self.lag >= t0:
+            return True
+        return self.move_end is not None and self.move_start <= t1 and self.move_end + self.lag >= t0
 
     def _moving(self, now: float) -> bool:
         """A relocation runs at `now` (its end as the arm executes it: the lag after the commands)."""
@@ -444,9 +462,11 @@ class RockWalkController:
                           apex0=apex_w.copy(), rod0=rod0, force0=f0, hole0=self.hole_world(self.tool_hold),
                           push_mass=gait.move.push_mass if gait.move.push_offset else 0.0,
                           clearance=self.config.workcell.cage_clearance, tool_rot0=self.tool_hold[:3, :3].copy(),
-                          tool_yaw=angle if gait.move.turn_tool else turn)
+                          tool_yaw=turn + gait.move.tool_turn * (angle - turn))
         if not self._plan(move):
             return
+        # planning takes wall time on a live robot (tens of ms of IK): the move may not start in the past
+        move.t_start = max(move.t_start, self.clock.now() + self.lag)
         self.move = move
         rec = {"index": move.index, "t_zero": move.t_zero, "t_start": move.t_start, "duration": move.duration,
                "angle": move.angle, "delta": move.delta, "turn": move.turn, "amplitude": move.amplitude,
@@ -520,8 +540,9 @@ class RockWalkController:
                           apex0=apex_w.copy(), rod0=rod0, force0=f0, hole0=self.hole_world(self.tool_hold),
                           push_mass=gait.move.push_mass if gait.move.push_offset else 0.0,
                           clearance=self.config.workcell.cage_clearance, tool_rot0=self.tool_hold[:3, :3].copy(),
-                          tool_yaw=angle if gait.move.turn_tool else 0.0)
+                          tool_yaw=gait.move.tool_turn * angle)
         if self._plan(move):
+            move.t_start = max(move.t_start, self.clock.now() + self.lag)  # planning took wall time (live)
             self.move = move
             self.t_last_zero = now
             self.log.event("kick", now, angle=angle, contact=contact_w.tolist())
@@ -596,9 +617,11 @@ class RockWalkController:
             apex_cmd = self.apex_w if self.apex_w is not None else (math.nan,) * 3
         row["apex_cmd_x"], row["apex_cmd_y"], row["apex_cmd_z"] = (float(v) for v in apex_cmd)
         if est is not None:
-            row.update(est_phi=est.phi, est_theta=est.theta, est_psi=self.psi, est_phi_dot=est.phi_dot)
+            row.update(est_phi=est.phi, est_theta=est.theta, est_psi=self.psi, est_phi_dot=est.phi_dot,
+                       est_stiffness=est.stiffness, est_damping=math.nan if est.damping is None else est.damping)
         else:
-            row.update(est_phi=math.nan, est_theta=math.nan, est_psi=math.nan, est_phi_dot=math.nan)
+            row.update(est_phi=math.nan, est_theta=math.nan, est_psi=math.nan, est_phi_dot=math.nan,
+                       est_stiffness=math.nan, est_damping=math.nan)
         z = self.estimator.last_z
         row["meas_theta"], row["meas_phi"] = (float(z[0]), float(z[1])) if z is not None else (math.nan, math.nan)
         row["amplitude"] = self.result.amplitudes[-1] if self.result.amplitudes else math.nan
