@@ -14,7 +14,7 @@ import sys
 from pathlib import Path
 
 from scripts import validate as v
-from scripts.cmd_sweep import add_engine_arguments, sigterm_as_interrupt
+from scripts.cmd_sweep import add_engine_arguments
 
 NAME = "optimise"
 HELP = "find the fastest gait that walks without falling under perturbations (Optuna on the twin, Dask cluster)"
@@ -92,13 +92,13 @@ def run(args) -> int:
     best_path = Path(args.best) if args.best else out / "best.toml"
     quiet = args.quiet or args.json
     log = (lambda *a: None) if quiet else (lambda msg: print(msg, file=sys.stderr, flush=True))
-    previous = sigterm_as_interrupt()
+    from bridge.interrupts import sigterm_as_interrupt
     from bridge.sweep.engine import Engine
 
     report: dict = {"out": str(out)}
     opt = None
     try:
-        with Engine(args.address, args.workers) as engine:
+        with sigterm_as_interrupt(), Engine(args.address, args.workers) as engine:
             opt = Optimiser(cfg, out, engine, progress=not quiet, log=log)
             seeds = opt.screen() if cfg.screen else []
             report["screen_seeds"] = seeds
@@ -137,10 +137,6 @@ def run(args) -> int:
     finally:
         if opt is not None:
             opt.close()
-        if previous is not None:
-            import signal
-
-            signal.signal(signal.SIGTERM, previous)
     (out / "report.json").write_text(json.dumps(report, indent=1, default=str)) if out.exists() else None
     if args.json:
         print(json.dumps(report, default=str))

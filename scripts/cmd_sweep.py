@@ -8,7 +8,6 @@ runs it has no row for. The sweep file's format: bridge/sweep/design.py and docs
 from __future__ import annotations
 
 import json
-import signal
 import sys
 from pathlib import Path
 
@@ -49,17 +48,21 @@ def add_arguments(p) -> None:
     p.add_argument("--json", action="store_true", help="print the counts and the best run as JSON")
 
 
-def sigterm_as_interrupt():
-    def _term(signum, frame):
-        raise KeyboardInterrupt
+def _run_pending(args, store, run_specs, todo, cfg, out) -> None:
+    if not todo:
+        return
+    from bridge.sweep.engine import Engine
 
-    try:
-        return signal.signal(signal.SIGTERM, _term)
-    except ValueError:
-        return None
+    with Engine(args.address, args.workers) as engine:
+        if not args.quiet and not args.json:
+            print(f"sweep: {len(run_specs)} runs ({len(run_specs) - len(todo)} already in {out}), "
+                  f"{engine.workers} workers", file=sys.stderr)
+        engine.run_all(store, todo, timeout=cfg.timeout, retries=cfg.retries, keep_runs=cfg.keep_runs,
+                       progress=not (args.quiet or args.json))
 
 
 def run(args) -> int:
+    from bridge.interrupts import sigterm_as_interrupt
     from bridge.sweep.design import load_sweep, specs
     from bridge.sweep.store import ResultStore, good
 
@@ -74,24 +77,14 @@ def run(args) -> int:
     manifest = {"kind": "sweep", "file": str(args.grid), "tables": cfg.raw}
     store = ResultStore(out, manifest, run_specs, list(cfg.parameters))
     todo = store.pending()
-    previous = sigterm_as_interrupt()
     interrupted = False
     try:
-        if todo:
-            from bridge.sweep.engine import Engine
-
-            with Engine(args.address, args.workers) as engine:
-                if not args.quiet and not args.json:
-                    print(f"sweep: {len(run_specs)} runs ({len(run_specs) - len(todo)} already in {out}), "
-                          f"{engine.workers} workers", file=sys.stderr)
-                engine.run_all(store, todo, timeout=cfg.timeout, retries=cfg.retries, keep_runs=cfg.keep_runs,
-                               progress=not (args.quiet or args.json))
+        with sigterm_as_interrupt():
+            _run_pending(args, store, run_specs, todo, cfg, out)
     except KeyboardInterrupt:
         interrupted = True
     finally:
         store.close()
-        if previous is not None:
-            signal.signal(signal.SIGTERM, previous)
     rows = list(store.rows.values())
     plots = []
     if not args.no_plots and rows:
