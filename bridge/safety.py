@@ -4,7 +4,8 @@
 
 * NotRunning / ProtectiveStop  -- the robot is not RUNNING + NORMAL + PLAYING (nothing is sent);
 * SafetyViolation              -- NaN/inf, wrong length, joint limit (with margin), workspace (tool below the
-                                  floor plane or beyond the radius), per-period jump, TCP speed.
+                                  floor plane or beyond the radius), per-period jump, TCP speed, no finite
+                                  reference for the jump (neither the robot's target_q nor q).
 
 Policy (why reject, not clamp): a filter that quietly sends a different target than the one asked for moves the
 arm somewhere the planner did not intend; with an object caged in the tool, a per-joint clamp also bends the TCP
@@ -75,8 +76,6 @@ class SafetyConfig:
             v = getattr(self, name)
             if len(v) != 6 or not all(isinstance(x, (int, float)) and math.isfinite(x) for x in v):
                 raise ValueError(f"{name} must be 6 finite numbers, got {v!r}")
-        if any(lo + 2 * self.joint_margin >= hi for lo, hi in zip(self.joint_min, self.joint_max)):
-            raise ValueError("joint_min + 2 joint_margin must be below joint_max for every joint")
         if any(v <= 0 for v in self.joint_speed_max):
             raise ValueError(f"joint_speed_max must be positive, got {self.joint_speed_max!r}")
         for name in ("speed_fraction",):
@@ -91,6 +90,8 @@ class SafetyConfig:
             v = getattr(self, name)
             if not (math.isfinite(v) and v >= 0):
                 raise ValueError(f"{name} must be >= 0, got {v!r}")
+        if any(lo + 2 * self.joint_margin >= hi for lo, hi in zip(self.joint_min, self.joint_max)):
+            raise ValueError("joint_min + 2 joint_margin must be below joint_max for every joint")
         if not (math.isfinite(self.floor_z) and math.isfinite(self.z_max) and self.floor_z + self.floor_clearance < self.z_max):
             raise ValueError("floor_z + floor_clearance must be below z_max")
         if self.jump_policy not in JUMP_POLICIES:
@@ -286,6 +287,10 @@ class SafetyFilter:
         ref = self.last if self.last is not None else np.asarray(state.target_q, dtype=float)
         if ref.shape != (6,) or not np.all(np.isfinite(ref)):
             ref = np.asarray(state.q, dtype=float)
+        if ref.shape != (6,) or not np.all(np.isfinite(ref)):
+            # without a reference the jump and TCP-speed checks would compare against NaN and pass everything
+            self._reject(f"jump: no finite reference position (the robot's target_q and q are not 6 finite "
+                         f"numbers: q = {np.ravel(ref).tolist()})")
         step = qa - ref
         lim = self.max_step
         ratio = float(np.max(np.abs(step) / lim))
