@@ -32,6 +32,10 @@ setup(
         "imageio-ffmpeg>=0.5,<1",
         # rockwalk export: run folders as MCAP for Foxglove
         "mcap>=1.2,<2",
+        # sweeps and the optimiser: Dask's distributed scheduler (an embedded LocalCluster by default, or an
+        # existing cluster's address), Optuna's TPE (trial constraints: 5.0 and later)
+        "dask[distributed]>=2024.1",
+        "optuna>=5.0,<6",
     ],
     extras_require={
         "test": [

@@ -65,6 +65,9 @@ class DryRunConfig:
     predict: bool = True  # run the model's gait prediction for the summary
     #: the world the run happens in against the twin the controller models (twin.sim.world; None: the twin)
     world: WorldConfig | None = None
+    # the twin's scene when it differs from `scene`, the nominal object that the controller and the prediction
+    # are told (robustness studies, bridge.sweep.perturbation); its ab is used as given. None: `scene`
+    world_scene: SceneConfig | None = None
 
 
 class LinkFailure:
@@ -239,17 +242,18 @@ def run_dry(cfg: DryRunConfig, out: str | Path, *, progress: bool = True, gui: b
     if cfg.rate not in RATES:
         raise ValueError(f"--rate must be 125 (CB3) or 500 (e-Series) Hz, got {cfg.rate!r}")
     period = RATES[cfg.rate]
-    scene_cfg = dataclasses.replace(cfg.scene, ab=gait.ab, gui=gui or cfg.scene.gui)
+    nominal = dataclasses.replace(cfg.scene, ab=gait.ab, gui=gui or cfg.scene.gui)
+    scene_cfg = nominal if cfg.world_scene is None else dataclasses.replace(cfg.world_scene, gui=nominal.gui)
     start_xy = cfg.start_xy if cfg.start_xy is not None else default_start(gait)
-    ccfg = ControllerConfig(gait=gait, workcell=twin_workcell(scene_cfg), preset=scene_cfg.preset,
-                            damping=scene_cfg.damping)
+    ccfg = ControllerConfig(gait=gait, workcell=twin_workcell(nominal), preset=nominal.preset,
+                            damping=nominal.damping)
     wall0 = time.perf_counter()
     prediction = None
     imu_cfg = dataclasses.replace(cfg.imu, seed=cfg.seed)
     # the simulated world: the twin's scene and IMU with the world's differences (the controller, the estimator
     # and the prediction keep the twin's: scene_cfg, cfg.imu)
-    world_scene, world_imu = apply_world(cfg.world, scene_cfg, imu_cfg)
-    with Scene(world_scene) as scene:
+    built_scene, built_imu = apply_world(cfg.world, scene_cfg, imu_cfg)
+    with Scene(built_scene) as scene:
         phi0 = gait.rock if gait.start == "hand" else 0.0
         apex0 = np.array([start_xy[0], start_xy[1], gait.hee + scene.rim_floor_offset])
         scene.reset_rest(apex0, phi0, gait.heading)
@@ -262,10 +266,10 @@ def run_dry(cfg: DryRunConfig, out: str | Path, *, progress: bool = True, gui: b
         if cfg.predict and gait.kind == "regulated" and gait.start == "hand":
             from twin.model.prediction import predict
 
-            prediction = predict(gait, preset=scene_cfg.preset, damping=scene_cfg.damping, start_xy=start_xy)
+            prediction = predict(gait, preset=nominal.preset, damping=nominal.damping, start_xy=start_xy)
         if gait.goal is None:
             _check_reachable(ccfg, scene, gait, start_xy, prediction)
-        imu = LinkFailure(scene.attach_imu(SimImu(world_imu)))
+        imu = LinkFailure(scene.attach_imu(SimImu(built_imu)))
         recorder = None
         if video is not None:
             from twin.sim.video import VideoRecorder
@@ -281,10 +285,12 @@ def run_dry(cfg: DryRunConfig, out: str | Path, *, progress: bool = True, gui: b
         clock = robot.clock  # simulation time (twin.robot.clock.SimClock), the IMU's t_host clock too
         config_dict = {"kind": "dry-run", "rate_hz": cfg.rate, "seed": cfg.seed, "start_xy": list(start_xy),
                        "release_after_s": cfg.release_after, "gait": dataclasses.asdict(gait),
-                       "scene": dataclasses.asdict(scene_cfg), "imu": dataclasses.asdict(imu_cfg),
+                       "scene": dataclasses.asdict(nominal), "imu": dataclasses.asdict(imu_cfg),
                        "faults": dataclasses.asdict(cfg.faults)}
         if cfg.world is not None and not cfg.world.is_twin:
             config_dict["world"] = cfg.world.to_dict()
+        if cfg.world_scene is not None:
+            config_dict["world_scene"] = dataclasses.asdict(scene_cfg)  # what the twin was built with
         writer = RunWriter(out, config_dict)
         bar = None
         if progress:
@@ -311,7 +317,7 @@ def run_dry(cfg: DryRunConfig, out: str | Path, *, progress: bool = True, gui: b
             wall = time.perf_counter() - wall0
             writer.flush()
             summary = summarize(writer.path, result, gait, prediction=prediction, wall_s=wall, sim_s=sim_s,
-                                start_xy=start_xy, preset=scene_cfg.preset)
+                                start_xy=start_xy, preset=nominal.preset)
             if recorder is not None:
                 recorder.close()
                 summary["video"] = str(video)
@@ -324,7 +330,7 @@ def run_dry(cfg: DryRunConfig, out: str | Path, *, progress: bool = True, gui: b
 
         ideal = None
         if gait.kind == "regulated" or gait.kind == "paper":
-            ideal = GaitPlanner(load_preset(scene_cfg.preset).geometry).plan(GaitSpec(
+            ideal = GaitPlanner(load_preset(nominal.preset).geometry).plan(GaitSpec(
                 ab=gait.ab, hee=gait.hee, rock=gait.rock, steps=gait.steps, heading=gait.heading,
                 start=tuple(start_xy)))
         plot_run(out, ideal=ideal, predicted=prediction)
