@@ -29,9 +29,7 @@ from twin.control.config import ControllerConfig, Workcell
 from twin.control.controller import ControllerResult, RockWalkController
 from twin.model.gait import GaitConfig
 from twin.robot.interfaces import CB3_PERIOD, E_SERIES_PERIOD, ImuSample
-from twin.model.kinematics import euler_from_rotation
 from twin.runs.folder import RunWriter
-from twin.sim.dissipation import rim_lowest_point
 from twin.sim.hand import Hand
 from twin.sim.imu import SimImu, SimImuConfig
 from twin.sim.scene import Scene
@@ -137,8 +135,7 @@ class World:
 class TruthLog:
     """The controller's RunLog, with the simulation's truth added to every signal row."""
 
-    COLUMNS = ("true_phi", "true_theta", "true_psi", "true_apex_x", "true_apex_y", "true_apex_z",
-               "true_centre_x", "true_centre_y", "true_contact_x", "true_contact_y")
+    COLUMNS = Scene.TRUTH_COLUMNS
 
     def __init__(self, writer: RunWriter, scene: Scene, tqdm_bar=None, steps: int = 0):
         self.writer, self.scene = writer, scene
@@ -146,14 +143,7 @@ class TruthLog:
         self._last_step = 0
 
     def signal(self, row: dict) -> None:
-        s = self.scene
-        pos, rot = s.body_pose()
-        psi, theta, phi = euler_from_rotation(rot)
-        apex = pos + rot @ s.kin.apex_body
-        g = rim_lowest_point(pos, rot, s.geometry.rim_radius)
-        row.update(true_phi=phi, true_theta=theta, true_psi=psi, true_apex_x=apex[0], true_apex_y=apex[1],
-                   true_apex_z=apex[2] - s.rim_floor_offset, true_centre_x=pos[0], true_centre_y=pos[1],
-                   true_contact_x=g[0], true_contact_y=g[1])
+        row.update(self.scene.truth())
         self.writer.signal(row)
         if self.bar is not None and row.get("step", 0) != self._last_step:
             self.bar.update(row["step"] - self._last_step)

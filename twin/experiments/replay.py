@@ -44,11 +44,10 @@ import numpy as np
 from twin.config import from_dict
 from twin.estimation.estimator import EstimatorConfig, RockingEstimator
 from twin.model.gait import GaitConfig
-from twin.model.kinematics import ConeKinematics, euler_from_rotation
+from twin.model.kinematics import ConeKinematics
 from twin.model.geometry import load_preset
 from twin.model.ur10 import UR10, UR10E, tcp_pose
 from twin.runs.folder import RunFolder, RunWriter
-from twin.sim.dissipation import rim_lowest_point
 from twin.sim.imu import SimImu, SimImuConfig
 from twin.sim.scene_config import SceneConfig
 from twin.sim.world import WorldConfig, apply_world, world_from_dict
@@ -248,13 +247,7 @@ class Follower:
             row.update(est_phi=est.phi, est_theta=est.theta, est_psi=self.psi, est_phi_dot=est.phi_dot)
         else:
             row.update(est_phi=math.nan, est_theta=math.nan, est_psi=math.nan, est_phi_dot=math.nan)
-        pos, rot = s.body_pose()
-        psi, theta, phi = euler_from_rotation(rot)
-        apex = pos + rot @ s.kin.apex_body
-        g = rim_lowest_point(pos, rot, s.geometry.rim_radius)
-        row.update(true_phi=phi, true_theta=theta, true_psi=psi, true_apex_x=apex[0], true_apex_y=apex[1],
-                   true_apex_z=apex[2] - s.rim_floor_offset, true_centre_x=pos[0], true_centre_y=pos[1],
-                   true_contact_x=g[0], true_contact_y=g[1])
+        row.update(s.truth())
         return row
 
     def close(self) -> None:

@@ -456,6 +456,22 @@ class Scene:
         pose in twin.model.geometry's frame, without the contact and velocity queries of object_state()."""
         return self._body_pose()
 
+    #: the truth columns of a run's signals (truth()): the twin's own state, which a real run does not have
+    TRUTH_COLUMNS = ("true_phi", "true_theta", "true_psi", "true_apex_x", "true_apex_y", "true_apex_z",
+                     "true_centre_x", "true_centre_y", "true_contact_x", "true_contact_y")
+
+    def truth(self) -> dict:
+        """The object's true state now, as the run folders' truth columns: the angles (psi, theta, phi), the
+        nominal apex point (AB along the rod; its height above the floor), the disk centre and the rim's lowest
+        point (the contact)."""
+        pos, rot = self._body_pose()
+        psi, theta, phi = euler_from_rotation(rot)
+        apex = pos + rot @ self.kin.apex_body
+        g = rim_lowest_point(pos, rot, self.geometry.rim_radius)
+        return {"true_phi": phi, "true_theta": theta, "true_psi": psi, "true_apex_x": apex[0],
+                "true_apex_y": apex[1], "true_apex_z": apex[2] - self.rim_floor_offset, "true_centre_x": pos[0],
+                "true_centre_y": pos[1], "true_contact_x": g[0], "true_contact_y": g[1]}
+
     def euler(self) -> tuple[float, float, float]:
         """(psi, theta, phi) of the object now (cheaper than object_state: no contact query)."""
         return euler_from_rotation(self._body_pose()[1])
