@@ -203,17 +203,23 @@ def test_imu_link_lost_stops_the_arm_within_100_ms(tmp_path):
     """The emulator's IMU stream stops mid-gait (dashboard `emulator imu stop`): the controller stops the arm on
     the bench's silence limit (0.03 s), and the arm (as the robot reports it) is at rest within 100 ms of the last
     sample."""
-    out = tmp_path / "run"
-    sent = {}
-    with _emulator(tmp_path, steps=20) as emu:
-        def imu_stop():
-            sent["t"] = time.monotonic()
-            sent["reply"] = emu.dashboard("emulator imu stop")
+    # the bench must keep real time until the stream is stopped: with the real 0.03 s limit, a gap of its own in
+    # the emulator's stream (seen on this 2-core machine about one run in three, 80 ms) stops the walk first --
+    # correctly, but then the stop under test never happens. Such a run is repeated (at most three in all)
+    for attempt in range(3):
+        out = tmp_path / f"run{attempt}"
+        sent = {}
+        with _emulator(tmp_path, steps=20) as emu:
+            def imu_stop(emu=emu, sent=sent):
+                sent["t"] = time.monotonic()
+                sent["reply"] = emu.dashboard("emulator imu stop")
 
-        watcher = _when_event(out, "relocation", imu_stop)
-        res = run_live(_cfg(emu, 20, imu_timeout=None), out, report=lambda line: None, plots=False)
-        watcher.join(15)
-    s = res.summary
+            watcher = _when_event(out, "relocation", imu_stop)
+            res = run_live(_cfg(emu, 20, imu_timeout=None), out, report=lambda line: None, plots=False)
+            watcher.join(15)
+        s = res.summary
+        if not (s["stopped_because"] == "imu_silent" and "reply" not in sent):
+            break
     assert sent.get("reply") == "emulator: IMU stream off", s.get("message")
     assert s["stopped_because"] == "imu_silent", s.get("message")
     run = _complete(out)
