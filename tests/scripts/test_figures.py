@@ -11,7 +11,6 @@ prose still reads true.
 from __future__ import annotations
 
 import math
-import re
 from pathlib import Path
 
 import pytest
@@ -19,14 +18,13 @@ import pytest
 from scripts import make_figures as mf
 
 ROOT = Path(__file__).resolve().parents[2]
-MARKER = re.compile(r"<!--fig ([A-Za-z0-9_]+)\.([A-Za-z0-9_]+):([^>]*?)-->")
+MARKER = mf.MARKER  # the marker syntax, one definition (scripts/make_figures.py rewrites what it marks)
 # figures computed twice by the same code on one machine agree to the last bit; across machines (another BLAS,
 # another CPU) the quadratures may differ in the last digits, far below every printed figure
 REL = 1e-9
 
 
-def _markdown_files():
-    return [ROOT / "README.md", *sorted((ROOT / "docs").rglob("*.md"))]
+_markdown_files = mf.markdown_files
 
 
 def _marks_in(text: str):
@@ -35,7 +33,7 @@ def _marks_in(text: str):
     for m in MARKER.finditer(text):
         if text[max(0, m.start() - 1):m.start()] == "`":
             continue  # the marker shown as code (docs/ARCHITECTURE.md explains the syntax)
-        num = re.search(r"[-+]?\d+(?:\.\d+)?(?:e[-+]?\d+)?$", text[:m.start()])
+        num = mf.NUMBER_BEFORE.search(text[:m.start()])
         out.append((m.group(1), m.group(2), m.group(3), num.group(0) if num else None))
     return out
 

@@ -112,7 +112,7 @@ class RockWalkController:
         self.tcp_speed_cap = min(gait.tcp_speed_max, getattr(robot, "tcp_speed_cap", None) or math.inf)
         self.speed_margin = 0.85
         self.period_free = self.model.linearised_period()
-        self.theta_eq = self.model.equilibrium_tilt()
+        self.theta_eq = self.model.equilibrium_tilt()  # of kin_eff (the gait's ab until the caged point is tracked)
         self.t_wb = w.world_from_base()
         self.t_bw = np.linalg.inv(self.t_wb)
         self.tcp = np.array(w.tcp_offset, dtype=float)
@@ -319,8 +319,7 @@ class RockWalkController:
             # whether the object fell, the measured tilt says (the fused orientation, not the filter's state)
             sup = self.config.supervisor
             z = self.estimator.last_z
-            theta_eq = self.kin_eff.tilt(0.0, self.config.gait.hee)
-            if (z is None or not abs(float(z[0]) - theta_eq) <= sup.tilt_margin
+            if (z is None or not abs(float(z[0]) - self.theta_eq) <= sup.tilt_margin
                     or not abs(float(z[1])) <= sup.phi_max):
                 self._stop(StopReason.FALL, "the estimator re-initialised while walking and the measured tilt is "
                                             "outside the safe range (the motion left its model)")
@@ -350,10 +349,9 @@ class RockWalkController:
         if self.phase in (Phase.WALK, Phase.SWING_UP) and not self._moved_within(now - sup.after_move, now):
             # not during a relocation (and `after_move` after it): the fused orientation the estimator reads is
             # off by the apex's acceleration then (the BNO055 takes it for tilt), and the fixed-apex model too
-            theta_eq = self.kin_eff.tilt(0.0, self.config.gait.hee) if self.kin_eff is not self.kin else self.theta_eq
-            if abs(est.theta - theta_eq) > sup.tilt_margin or abs(est.phi) > sup.phi_max:
+            if abs(est.theta - self.theta_eq) > sup.tilt_margin or abs(est.phi) > sup.phi_max:
                 self._stop(StopReason.FALL, f"the object left the safe range: theta {math.degrees(est.theta):.1f}"
-                                            f" deg (equilibrium {math.degrees(theta_eq):.1f}), phi "
+                                            f" deg (equilibrium {math.degrees(self.theta_eq):.1f}), phi "
                                             f"{math.degrees(est.phi):.1f} deg")
                 return
         if self.phase is Phase.WALK and self.t_last_zero is not None:
@@ -536,6 +534,7 @@ class RockWalkController:
         new = self.ab_eff + k * (ab - self.ab_eff)
         if abs(new - self.kin_eff.ab) > 5e-4:
             self.kin_eff = ConeKinematics(geom, new)
+            self.theta_eq = self.kin_eff.tilt(0.0, gait.hee)  # the fall check's equilibrium follows the caged point
         self.ab_eff = new
 
     def _tool(self, move: Relocation, u: float) -> np.ndarray:
