@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import collections
 import logging
+import select
 import socket
 import threading
 import time
@@ -35,6 +36,10 @@ DEFAULT_PORT = 30004
 #: host watchdog (50 ms) stop it first, and the controller's RTDE watchdog (100 ms) ends the program (docs/rtde.md).
 DEFAULT_STALL_PERIODS = 2.0
 DEFAULT_STALL_MIN = 0.25
+#: a receive that finds the stall window already over (its caller was busy, or the whole host was frozen: SIGSTOP,
+#: a VM pause) first gives the reader thread this long to queue what waits in the socket -- it was descheduled
+#: too -- and, while bytes are still unread there, up to a whole stall window more, before declaring the stall
+STALL_GRACE = 0.05
 
 
 def stall_window(period: float, stall_periods: float | None = None, stall_timeout: float | None = None) -> float:
@@ -315,11 +320,32 @@ class RtdeClient:
         with self._cv:
             return len(self._queue)
 
+    def restart_stall_window(self) -> None:
+        """Count the stall window from now (a client that asks for each package, bridge.rtde.backend's lockstep:
+        the window runs from the request, not from a package that came before the caller was busy)."""
+        with self._cv:
+            self._last_data_t = time.monotonic()
+
+    def _unread_bytes(self) -> bool:
+        """True when the socket holds bytes the reader thread has not taken yet."""
+        sock = self._sock
+        if sock is None:
+            return False
+        try:
+            r, _, _ = select.select([sock], [], [], 0)
+        except (OSError, ValueError):
+            return False
+        return bool(r)
+
     def _take(self, timeout: float | None, latest: bool) -> DataPackage:
         if not self._started:
             raise RtdeError("RTDE receive: synchronisation not started (call start())")
         t_call = time.monotonic()
         with self._cv:
+            # the stall window may be over already when the call starts (a busy caller, a frozen host): give the
+            # reader a moment first (STALL_GRACE), longer while the socket still holds unread bytes
+            stall_floor = t_call + STALL_GRACE
+            extended = False
             while True:
                 if self._queue:
                     if latest:
@@ -330,7 +356,11 @@ class RtdeClient:
                 if self._link_error is not None:
                     raise LinkLost(self._link_error)
                 now = time.monotonic()
-                stall_deadline = self._last_data_t + self.stall_timeout
+                stall_deadline = max(self._last_data_t + self.stall_timeout, stall_floor)
+                if now >= stall_deadline and not extended and self._unread_bytes():
+                    extended = True  # packages wait in the socket: the reader is behind, not the stream
+                    stall_floor = now + self.stall_timeout
+                    stall_deadline = stall_floor
                 deadline = stall_deadline if timeout is None else min(stall_deadline, t_call + timeout)
                 if now >= deadline:
                     if now >= stall_deadline:

@@ -324,3 +324,23 @@ def test_text_messages_are_collected(emu):
             assert time.monotonic() < deadline
             time.sleep(0.01)
         assert emu.messages_received[0].message == "hello controller"
+
+
+def test_a_receive_after_a_frozen_host_reads_what_waits_in_the_socket_before_declaring_a_stall(emu):
+    """A host frozen longer than the stall window (SIGSTOP, a VM pause) wakes with its reader thread behind: the
+    packages sent meanwhile wait in the socket. Played here by holding the client's lock (the reader cannot queue
+    anything) for more than the window while the emulator goes on publishing; the receive made on waking must
+    return them, not report a stall of its own."""
+    with client(emu, stall_timeout=0.1) as c:
+        c.send_output_setup(["timestamp"])
+        c.start()
+        c.receive()
+        for attempt in range(3):
+            with c._cv:  # the reader is stuck at its next package
+                time.sleep(0.25)
+                waiting = c._unread_bytes()  # the precondition: the emulator published meanwhile (a loaded
+                if waiting:  # machine may starve it: then try again)
+                    pkg = c.receive()
+                    break
+        assert waiting, "the emulator published nothing in 0.25 s, three times"
+        assert pkg["timestamp"] > 0
