@@ -29,9 +29,9 @@ HELP = "live run: the controller walks the object with a UR10 over RTDE and the 
 
 
 def add_arguments(p) -> None:
-    p.add_argument("--robot", required=True, metavar="HOST",
+    p.add_argument("--robot", required=True, metavar="HOST", type=v.host_address("controller's address"),
                    help="the UR controller's address (RTDE 30004, script 30003); a non-loopback one needs --arm")
-    p.add_argument("--imu", required=True, metavar="URL",
+    p.add_argument("--imu", required=True, metavar="URL", type=v.serial_url(),
                    help="the IMU stream: a device (/dev/ttyACM0), socket://HOST:PORT (`emulate-ur --scene "
                         "--imu-tcp`), a pty path")
     p.add_argument("--arm", action="store_true",

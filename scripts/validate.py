@@ -16,6 +16,7 @@ command (`check_display`, `require`).
 from __future__ import annotations
 
 import argparse
+import re
 import math
 import os
 import sys
@@ -109,6 +110,53 @@ def count(lo: int = 1, hi: int | None = None, *, why: str = ""):
 def port(allow_zero: bool = False):
     """A TCP port, 1..65535 (0 too with allow_zero: any free port)."""
     return count(0 if allow_zero else 1, 65535, why="a TCP port" + ("; 0 picks a free one" if allow_zero else ""))
+
+
+_HOSTNAME = re.compile(r"^(?=.{1,253}$)[A-Za-z0-9]([A-Za-z0-9-]{0,61}[A-Za-z0-9])?(\.[A-Za-z0-9]([A-Za-z0-9-]{0,61}[A-Za-z0-9])?)*$")
+
+
+def host_address(what: str = "address"):
+    """An IP address (v4 or v6) or a host name -- without a port or a URL scheme (the ports have flags of their
+    own). No name lookup is made."""
+
+    def parse(text: str) -> str:
+        import ipaddress
+
+        h = text.strip()
+        try:
+            ipaddress.ip_address(h.strip("[]"))
+            return h
+        except ValueError:
+            pass
+        if "://" in h:
+            raise argparse.ArgumentTypeError(f"must be the {what} only (an IP address or a host name), not a URL: "
+                                             f"got {text!r}")
+        if h.count(":") == 1 and h.rsplit(":", 1)[1].isdigit():
+            raise argparse.ArgumentTypeError(f"must be the {what} only, without a port (the ports are fixed: RTDE "
+                                             f"30004, script 30003, dashboard 29999): got {text!r}")
+        if not _HOSTNAME.match(h):
+            raise argparse.ArgumentTypeError(f"must be an IP address or a host name, got {text!r}")
+        return h
+
+    parse.__name__ = "host"
+    return parse
+
+
+def serial_url(what: str = "an IMU"):
+    """A pyserial port name or URL (a device, socket://HOST:PORT, loop://, a pty path): the URL's scheme checked
+    here, before anything connects; whether the port opens is the command's (one line naming the flag)."""
+
+    def parse(text: str) -> str:
+        import serial
+
+        try:
+            serial.serial_for_url(text, do_not_open=True)
+        except (ValueError, serial.SerialException) as exc:
+            raise argparse.ArgumentTypeError(f"not a {what} port or URL pyserial can open: {exc}") from None
+        return text
+
+    parse.__name__ = "url"
+    return parse
 
 
 def in_file(what: str = "input"):

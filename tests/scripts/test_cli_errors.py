@@ -77,7 +77,14 @@ CASES = [
     (["emulate-ur", "--rtde-port", "70000"], ["--rtde-port"]),
     (["emulate-ur", "--ready-file", "{tmp}/nope/ur.ready"], ["--ready-file"]),
     (["emulate-ur", "--scene", "--gui"], ["--gui", "display"]),
+    (["emulate-ur", "--scene", "--host", "8.8.8.8"], ["--host", "8.8.8.8", "cannot bind"]),
+    # run (before anything connects: the address and the IMU URL's form)
+    (["run", "--robot", "127.0.0.1:30004", "--imu", "loop://"], ["--robot", "without a port"]),
+    (["run", "--robot", "socket://127.0.0.1", "--imu", "loop://"], ["--robot", "not a URL"]),
+    (["run", "--robot", "a robot", "--imu", "loop://"], ["--robot", "IP address or a host name"]),
+    (["run", "--robot", "127.0.0.1", "--imu", "bogus://x"], ["--imu", "'bogus' not known"]),
     # imu-emulate
+    (["imu-emulate", "--host", "8.8.8.8", "--tcp", "0", "--duration", "1"], ["--host", "8.8.8.8"]),
     (["imu-emulate", "--tcp", "70000"], ["--tcp"]),
     (["imu-emulate", "--rock-deg", "95"], ["--rock-deg", "95 deg"]),
     (["imu-emulate", "--rest-s", "-1"], ["--rest-s"]),
@@ -88,7 +95,10 @@ CASES = [
     (["calibrate-mount", "--imu", "loop://", *ROW1, "--out", "{tmp}/nope/m.toml"], ["--out", "does not exist"]),
     (["calibrate-mount", "--imu", "loop://", "--ab", "1.35", "--hee", "2", "--out", "{tmp}/m.toml"], ["--hee"]),
     (["calibrate-mount", "--imu", "loop://", *ROW1, "--out", "{tmp}/m.toml", "--rock-s", "nan"], ["--rock-s"]),
+    (["calibrate-mount", "--imu", "/dev/nonexistent", *ROW1, "--out", "{tmp}/m.toml"], ["--imu", "/dev/nonexistent"]),
     # estimate
+    (["estimate", "--imu", "/dev/nonexistent", "--duration", "1"], ["--imu", "/dev/nonexistent"]),
+    (["estimate", "--imu", "bogus://x", "--duration", "1"], ["--imu", "'bogus' not known"]),
     (["estimate", "--imu", "loop://", "--mount", "{tmp}/mount.toml"], ["--mount", "mount file"]),
     (["estimate", "--imu", "loop://", "--mount", "{bad_toml}"], ["--mount", "plan.json", "TOML"]),
     (["estimate", "--imu", "loop://", "--jsonl", "{tmp}/nope/est.jsonl"], ["--jsonl", "does not exist"]),
@@ -176,6 +186,46 @@ def test_port_in_use_names_the_port_flag(capsys):
     assert len(err) == 2 and "Traceback" not in "".join(err)
     assert "--rtde-port" in err[0] and "in use" in err[0] and str(port) in err[0]
     assert "--tcp" in err[1] and str(port) in err[1]
+
+
+def test_every_port_of_the_emulated_bench_in_use_names_its_flag(capsys):
+    host = loopback_host()
+    held = _listening(host)
+    try:
+        port = str(held.getsockname()[1])
+        free = ["--rtde-port", "0", "--dashboard-port", "0", "--script-port", "0", "--seconds", "1"]
+        cases = {"--dashboard-port": ["emulate-ur", "--host", host, *free[:2], "--dashboard-port", port, *free[4:]],
+                 "--script-port": ["emulate-ur", "--host", host, *free[:4], "--script-port", port, *free[6:]],
+                 "--imu-tcp": ["emulate-ur", "--scene", "--hand", "--host", host, "--imu-tcp", port, *free]}
+        for flag, argv in cases.items():
+            rc = rockwalk.main(argv)
+            err = capsys.readouterr().err.strip().splitlines()
+            assert rc == 2 and len(err) == 1 and "Traceback" not in err[0], (flag, err)
+            assert err[0].startswith(f"rockwalk emulate-ur: error: {flag}") and port in err[0], err
+            assert "in use" in err[0], err
+    finally:
+        held.close()
+
+
+def test_a_robot_that_refuses_or_does_not_answer_is_one_line(capsys):
+    """`rockwalk run` against an address where nothing listens (refused), and against one where something listens
+    on the RTDE port but never answers (not a UR controller: the RTDE handshake times out)."""
+    nobody = loopback_host()
+    rc = rockwalk.main(["run", "--robot", nobody, "--imu", "loop://", "--steps", "3"])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert rc == 2 and len(err) == 1 and err[0].startswith("rockwalk run: error: --robot"), err
+    assert nobody in err[0] and "refused" in err[0]
+    mute = loopback_host()
+    held = socket.socket()
+    held.bind((mute, 30004))
+    held.listen(1)
+    try:
+        rc = rockwalk.main(["run", "--robot", mute, "--imu", "loop://", "--steps", "3"])
+    finally:
+        held.close()
+    err = capsys.readouterr().err.strip().splitlines()
+    assert rc == 2 and len(err) == 1 and err[0].startswith("rockwalk run: error: --robot"), err
+    assert mute in err[0] and "no reply" in err[0]
 
 
 def test_measurement_that_cannot_be_made_says_what_to_change(capsys):
