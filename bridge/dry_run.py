@@ -63,6 +63,10 @@ class DryRunConfig:
     predict: bool = True  # run the model's gait prediction for the summary
     #: the world the run happens in against the twin the controller models (twin.sim.world; None: the twin)
     world: WorldConfig | None = None
+    #: s of simulated time the robot holds the arm before the controller starts (the IMU's samples of that time
+    #: are drained, as bridge.live_run drains what came during its checks): the set-up time of the live path, when
+    #: a lockstep comparison (bridge.lockstep) aligns the two
+    hold_before: float = 0.0
     # the twin's scene when it differs from `scene`, the nominal object that the controller and the prediction
     # are told (robustness studies, bridge.sweep.perturbation); its ab is used as given. None: `scene`
     world_scene: SceneConfig | None = None
@@ -172,6 +176,20 @@ def twin_workcell(scene_cfg: SceneConfig) -> Workcell:
                     cage_clearance=0.5 * (scene_cfg.cage_hole_diameter - rod_d), floor_height=0.0)
 
 
+def twin_controller_config(gait: GaitConfig, scene_cfg: SceneConfig) -> ControllerConfig:
+    """The controller's configuration in the twin: the gait, the twin's workcell, its object preset and damping."""
+    return ControllerConfig(gait=gait, workcell=twin_workcell(scene_cfg), preset=scene_cfg.preset,
+                            damping=scene_cfg.damping)
+
+
+def twin_safety(ccfg: ControllerConfig, scene_cfg: SceneConfig) -> SafetyConfig:
+    """The safety filter of the dry run: the floor plane under the arm's base, the controller's stop deceleration,
+    the gait's declared speed caps."""
+    gait = ccfg.gait
+    return SafetyConfig(floor_z=-scene_cfg.arm_base_position[2], stop_decel=ccfg.supervisor.stop_decel,
+                        speed_fraction=gait.speed_fraction, tcp_speed_max=gait.tcp_speed_max)
+
+
 def _check_reachable(ccfg: ControllerConfig, scene: Scene, gait: GaitConfig, start_xy, prediction) -> None:
     check_reachable(ccfg, scene.arm.joint_positions(), gait, prediction)
 
@@ -235,8 +253,7 @@ def run_dry(cfg: DryRunConfig, out: str | Path, *, progress: bool = True, gui: b
     nominal = dataclasses.replace(cfg.scene, ab=gait.ab, gui=gui or cfg.scene.gui)
     scene_cfg = nominal if cfg.world_scene is None else dataclasses.replace(cfg.world_scene, gui=nominal.gui)
     start_xy = cfg.start_xy if cfg.start_xy is not None else default_start(gait)
-    ccfg = ControllerConfig(gait=gait, workcell=twin_workcell(nominal), preset=nominal.preset,
-                            damping=nominal.damping)
+    ccfg = twin_controller_config(gait, nominal)
     wall0 = time.perf_counter()
     prediction = None
     imu_cfg = dataclasses.replace(cfg.imu, seed=cfg.seed)
@@ -266,11 +283,7 @@ def run_dry(cfg: DryRunConfig, out: str | Path, *, progress: bool = True, gui: b
 
             recorder = VideoRecorder(scene, video)
         world = World(scene, cfg, hand, imu, recorder)
-        base_z = scene_cfg.arm_base_position[2]
-        robot = PyBulletRobot(scene.arm, period, step_fn=world.step,
-                              safety=SafetyConfig(floor_z=-base_z, stop_decel=ccfg.supervisor.stop_decel,
-                                                  speed_fraction=gait.speed_fraction,
-                                                  tcp_speed_max=gait.tcp_speed_max))
+        robot = PyBulletRobot(scene.arm, period, step_fn=world.step, safety=twin_safety(ccfg, scene_cfg))
         world.robot = robot
         clock = robot.clock  # simulation time (twin.robot.clock.SimClock), the IMU's t_host clock too
         config_dict = {"kind": "dry-run", "rate_hz": cfg.rate, "seed": cfg.seed, "start_xy": list(start_xy),
@@ -293,6 +306,11 @@ def run_dry(cfg: DryRunConfig, out: str | Path, *, progress: bool = True, gui: b
             from twin.control.paper import paper_waypoints
 
             paper = paper_waypoints(gait, scene.kin, start_xy)
+        while clock.now() < cfg.hold_before - 1e-9:  # the live path's set-up time (bridge.lockstep)
+            robot.sync()
+        if cfg.hold_before > 0:
+            for _ in imu.samples():
+                pass
         ctl = RockWalkController(robot, imu, clock, ccfg, log=log, paper_plan=paper)
         max_time = cfg.max_time if cfg.max_time is not None else cfg.release_after + 2.2 * gait.steps * 1.6 + 10
         result = ctl.result
@@ -328,4 +346,4 @@ def run_dry(cfg: DryRunConfig, out: str | Path, *, progress: bool = True, gui: b
 
 
 __all__ = ["DryRunConfig", "DryRunResult", "Faults", "World", "check_reachable", "default_start", "run_dry",
-           "twin_workcell"]
+           "twin_controller_config", "twin_safety", "twin_workcell"]

@@ -18,7 +18,9 @@ of the simulated BNO055's own latency.
 The release (hand start). On the bench the person lets go once the arm holds the apex and the controller runs.
 Here the hand lets go (a) `release_after` s of simulated time after the host has started servoing the arm and
 holds it still (the controller's HOLD phase streams its hold target: that stream is the controller's signal), or
-(b) on the dashboard command `emulator release` (with release_after = 0 only (b)). More emulator-only dashboard
+(b) on the dashboard command `emulator release` (with release_after = 0 only (b)), or (c) with `release_at`, at
+the first period that starts at simulated time >= release_at -- the dry run's rule (bridge.dry_run.World), which
+a lockstep comparison of the two paths uses (bridge.lockstep). More emulator-only dashboard
 commands, for rehearsing faults: `emulator protective stop` (the controller protective-stops the arm),
 `emulator imu stop` / `emulator imu start` (the IMU link goes silent / comes back). A real controller answers
 them "could not understand".
@@ -112,7 +114,7 @@ class EmulatedBench:
     def __init__(self, gait: GaitConfig, *, scene_config: SceneConfig | None = None, start_xy=None, hand: bool = True,
                  sink=None, imu_config: SimImuConfig | None = None, seed: int = 0, release_after: float = 1.0,
                  truth: str | Path | None = None, gui: bool = False, apex_height: float | None = None,
-                 world=None):
+                 world=None, release_at: float | None = None):
         from bridge.dry_run import default_start
 
         if not (isinstance(release_after, (int, float)) and math.isfinite(release_after) and release_after >= 0):
@@ -127,6 +129,9 @@ class EmulatedBench:
             raise ValueError(f"the apex height must be in (0, AB = {gait.ab:g}) m, got {self.hee:g}")
         self.start_xy = tuple(float(v) for v in start_xy) if start_xy is not None else default_start(gait)
         self.release_after = float(release_after)
+        if release_at is not None and not (isinstance(release_at, (int, float)) and math.isfinite(release_at)):
+            raise ValueError(f"release_at must be a finite time in s, got {release_at!r}")
+        self.release_at = None if release_at is None else float(release_at)
         self.scene = scene = Scene(cfg)
         self.writer: ImuLineWriter | None = None
         self._truth_fh = None
@@ -158,6 +163,7 @@ class EmulatedBench:
         self.released_at: float | None = None
         self._next_truth = 0.0
         self._lock = threading.Lock()
+        self._truth_rows: collections.OrderedDict | None = None  # record_truth(): time -> Scene.truth()
 
     # ---- wiring ------------------------------------------------------------------------------------------
     def attach(self, emulator) -> None:
@@ -191,6 +197,24 @@ class EmulatedBench:
                 f"({self.start_xy[0]:.3f}, {self.start_xy[1]:.3f}) m, apex {self.hee} m high"
                 f"{', GUI' if c.gui else ''}"
                 f"{'; world: ' + (self.world.name or 'differs from the twin') if self.world is not None and not self.world.is_twin else ''}")
+
+    def record_truth(self, keep: int = 256) -> None:
+        """From now on keep the scene's truth (Scene.truth()) at the end of each period, the last `keep` periods,
+        for `truth_at`: a lockstep run's log reads the truth of the period a row belongs to, while the emulator
+        may already be computing the next one."""
+        self._truth_rows = collections.OrderedDict()
+        self._truth_keep = int(keep)
+        self._truth_rows[self.time] = self.scene.truth()
+
+    def truth_at(self, t: float) -> dict:
+        """The truth recorded at the end of the period that ended at simulated time t (a package's timestamp)."""
+        if self._truth_rows is None:
+            raise ValueError("truth_at: call record_truth() first")
+        with self._lock:
+            try:
+                return dict(self._truth_rows[t])
+            except KeyError:
+                raise ValueError(f"truth_at: no period ended at t = {t!r} s among the last {self._truth_keep}") from None
 
     # ---- SimulatedArm --------------------------------------------------------------------------------------
     @property
@@ -232,6 +256,12 @@ class EmulatedBench:
             self._truth_fh.write(f"{t:.4f},{pos[0]:.6f},{pos[1]:.6f},{phi:.6f},{theta:.6f},{psi:.6f},"
                                  f"{apex[0]:.6f},{apex[1]:.6f},{apex[2] - scene.rim_floor_offset:.6f}\n")
         self.phi = scene.euler()[2]
+        if self._truth_rows is not None:
+            row = scene.truth()
+            with self._lock:
+                self._truth_rows[self.time] = row
+                while len(self._truth_rows) > self._truth_keep:
+                    self._truth_rows.popitem(last=False)
 
     def _world(self, duration: float) -> None:
         """The hand: let go when asked, or once the host has held the arm still under servo for release_after."""
@@ -240,6 +270,10 @@ class EmulatedBench:
             return
         if self._release_requested:
             self._release()
+            return
+        if self.release_at is not None:
+            if self.scene.time >= self.release_at:
+                self._release()
             return
         if self.release_after <= 0 or self.emulator is None:
             return

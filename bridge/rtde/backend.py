@@ -31,6 +31,16 @@ program start's deadline read it, and a controller given `robot.clock` paces on 
 emulator in lockstep with the client passes `clock=` (the emulator's time) instead, so that the watchdogs and
 the controller see the simulation's time, not the test's pauses.
 
+Lockstep (`lockstep=True`, against an emulator built with UrEmulator(lockstep=True)): every data package the host
+sends is one period's command and the emulator ticks once per package, so the host must send exactly one per
+period. Here: sync() re-sends the last registers unchanged (the same counter: no new command, as the program
+sees a host that sent nothing) when nothing was sent since the last package, and returns the package of that
+very period (the one answering the last send, by the client's package count: never an older one still in
+flight); `clock` is the controller's time as the packages carry it (their timestamp: the simulation's), no
+keepalive thread runs, and the host watchdog is polled in sync() on that clock (as PyBulletRobot polls it).
+Nothing reads the wall clock, so a controller over this path takes the decisions it takes over PyBulletRobot on
+the same scene (tests/bridge/test_lockstep.py).
+
 Holding while busy (`hold_grace`, default 0: off): a controller that holds the arm still (it sends the same
 target again and again) and then spends a while computing (the rock-and-walk controller plans a relocation's
 IK in tens of ms, on the wall clock) would otherwise trip the host watchdog (50 ms) and the program's STALE
@@ -169,6 +179,24 @@ class LinkTiming:
         return out
 
 
+class PackageClock:
+    """Lockstep time: the timestamp of the last data package the robot took (the controller's, i.e. the
+    emulator's simulated time); sleep_until(t) syncs period by period until then (as PyBulletRobot's SimClock)."""
+
+    def __init__(self, robot: "RtdeRobot"):
+        self._robot = robot
+
+    def now(self) -> float:
+        st = getattr(self._robot, "_state", None)
+        return float(st.timestamp) if st is not None else 0.0
+
+    def sleep_until(self, t: float) -> None:
+        from twin.robot.clock import TIME_EPS
+
+        while self.now() < t - TIME_EPS:
+            self._robot.sync()
+
+
 class RtdeRobot(StreamingRobot):
     """The Robot interface over RTDE. See the module docstring."""
 
@@ -192,6 +220,7 @@ class RtdeRobot(StreamingRobot):
         kinematics=None,
         clock=None,
         hold_grace: float = 0.0,
+        lockstep: bool = False,
     ):
         check_address_armed(host, armed)  # before any connection attempt
         check_servo_parameters(lookahead_time, gain)
@@ -206,6 +235,15 @@ class RtdeRobot(StreamingRobot):
         self._script_port = script_port
         if kinematics is not None:
             self.kinematics = kinematics
+        self.lockstep = bool(lockstep)
+        if self.lockstep:
+            if clock is not None:
+                raise ValueError("lockstep: the clock is the packages' (PackageClock); do not pass one")
+            keepalive = False  # one command per period, from the controller only
+            clock = PackageClock(self)
+        self._sends = 0  # input packages sent (lockstep: the emulator's periods asked for)
+        self._sent_since_package = False
+        self._last_values: list | None = None
         self.clock = clock if clock is not None else WallClock()
         if not (isinstance(hold_grace, (int, float)) and 0.0 <= hold_grace <= 2.0):
             raise ValueError(f"hold_grace must be in [0, 2] s, got {hold_grace!r}")
@@ -241,7 +279,9 @@ class RtdeRobot(StreamingRobot):
             self.out_recipe = self.client.send_output_setup(list(OUTPUT_FIELDS), frequency=1.0 / self.period)
             self.in_recipe = self.client.send_input_setup(list(rs.INPUT_NAMES))
             self.client.start()
-            self._state = self._to_state(self.client.receive_latest(timeout=self.timeout))
+            if self.lockstep:  # the first period is asked for like every other one
+                self._send(rs.MODE_IDLE, self._target)
+            self._state = self._to_state(self._receive(self.timeout))
             self._target = tuple(self._state.q)
             self._send(rs.MODE_IDLE, self._target)
             if upload:
@@ -290,7 +330,7 @@ class RtdeRobot(StreamingRobot):
             return
         deadline = self.clock.now() + self.timeout
         while True:
-            pkg = self.client.receive_latest(timeout=self.timeout)
+            pkg = self._receive(self.timeout)
             st = self._to_state(pkg)
             self._state = st
             status = int(pkg[rs.OUT_STATUS_NAME])
@@ -314,6 +354,9 @@ class RtdeRobot(StreamingRobot):
         self._counter = (self._counter + 1) % rs.COUNTER_WRAP
         values = [mode, self._counter, *[float(v) for v in q], self.period, self.lookahead_time, self.gain]
         self.client.send(self.in_recipe, values)
+        self._sends += 1
+        self._sent_since_package = True
+        self._last_values = values
         self._mode = mode
         self._last_send_t = self.clock.now()
         self.sent += 1
@@ -337,6 +380,23 @@ class RtdeRobot(StreamingRobot):
                         self._send_locked(self._mode, self._target)
             except RobotError:
                 return  # the link is gone: sync() reports it
+
+    def _receive(self, timeout: float | None):
+        """The next data package: the newest one; in lockstep the one answering the last send (see the module
+        docstring), a period asked for first if nothing was sent since the last package."""
+        if not self.lockstep:
+            return self.client.receive_latest(timeout=timeout)
+        with self._lock:
+            if not self._sent_since_package and self._last_values is not None:
+                self.client.send(self.in_recipe, self._last_values)  # no new command: the same registers
+                self._sends += 1
+            want = self._sends
+        self.client.restart_stall_window()  # the window runs from the request
+        while True:
+            pkg = self.client.receive(timeout=timeout)
+            if pkg.seq >= want:
+                self._sent_since_package = False
+                return pkg
 
     # ---- state ------------------------------------------------------------------------------------------
     @staticmethod
@@ -374,12 +434,15 @@ class RtdeRobot(StreamingRobot):
         """Block until the next data package (one period); raise if the robot cannot take motion."""
         self.check_open("sync")
         try:
-            pkg = self.client.receive_latest(timeout=self.client.stall_timeout)
+            pkg = self._receive(self.client.stall_timeout)
         except LinkLost:
             self._mode = rs.MODE_STOP
             raise
         st = self._to_state(pkg)
         self._state = st
+        if self.lockstep and self._mode == rs.MODE_SERVO:  # no keepalive thread: the host watchdog polled here
+            with self._lock:
+                self.filter.watchdog.poll(self.clock.now(), self._stop_locked)
         self.timing.on_package(time.monotonic(), float(pkg["timestamp"]), int(pkg[rs.OUT_LAST_COUNTER_NAME]),
                                self._mode == rs.MODE_SERVO)
         try:
@@ -466,4 +529,4 @@ class RtdeRobot(StreamingRobot):
         self.close()
 
 
-__all__ = ["ControllerRefused", "RtdeRobot", "OUTPUT_FIELDS", "period_for_version"]
+__all__ = ["ControllerRefused", "PackageClock", "RtdeRobot", "OUTPUT_FIELDS", "period_for_version"]

@@ -40,6 +40,15 @@ Faults for tests: inject_protective_stop(), inject_emergency_stop() (+ release_e
 drop_link() (reset every client socket), stall() / unstall() (stop / resume publishing, sockets stay open).
 A protective stop is cleared via the dashboard ("unlock protective stop"), as on the robot.
 
+Lockstep (`lockstep=True`, a deterministic twin for tests): the simulation advances one controller period per
+input data package a client sends, and only then -- the package is that period's command. The packages queue in
+arrival order; each tick takes the oldest, writes it into the input registers, and runs the period (watchdogs,
+program, motion, arm step) and publishes that period's data package, exactly as the real-time loop does. No
+wall clock is read: a client that answers every package with one command (bridge.rtde.backend.RtdeRobot with
+lockstep=True) sees the same periods, the same states and the same simulated time whatever the machine's load,
+and a controller over it takes the decisions it takes over bridge.pybullet_backend.PyBulletRobot on the same
+scene (tests/bridge/test_lockstep.py). A controller that sends nothing gets no period: the simulation waits.
+
 Kinematics and the joint speed limits are twin.model.ur10's (docs/sources.md s5).
 """
 from __future__ import annotations
@@ -113,6 +122,7 @@ class UrEmulator:
         *,
         protocols: Sequence[type[RegisterProtocol]] = (),
         realtime: bool = True,
+        lockstep: bool = False,
         start: bool = True,
         logger: logging.Logger | None = None,
     ):
@@ -130,6 +140,9 @@ class UrEmulator:
             if not (isinstance(port, int) and 0 <= port < 65536):
                 raise ValueError(f"{name} must be 0..65535 (0 = any free port), got {port!r}")
         self.realtime = realtime
+        self.lockstep = bool(lockstep)
+        self._commands: collections.deque = collections.deque()  # lockstep: input packages not yet ticked
+        self._command_cv = threading.Condition()
         self.log = logger or log
         self.protocol_classes: list[type[RegisterProtocol]] = list(protocols) + [UrRtdeControlProtocol]
 
@@ -145,6 +158,8 @@ class UrEmulator:
         self.rtde_fields = RtdeFields(STATIC_OUTPUTS)
         self.rtde_server = RtdeServer(self.frequency, self.controller_version, self.rtde_fields, lock=self._lock,
                                       logger=self.log)
+        if self.lockstep:
+            self.rtde_server.input_hook = self._queue_command
         self.script_server = ScriptServer(self.load_script, logger=self.log)
         self.rtde_watchdogs = RtdeWatchdogs()  # rtde_set_watchdog of the running program
         # the running program
@@ -191,6 +206,8 @@ class UrEmulator:
 
     def close(self) -> None:
         self._stop.set()
+        with self._command_cv:
+            self._command_cv.notify_all()
         self.rtde_server.stop()
         self.script_server.stop()
         if self._sim_thread is not None:
@@ -472,7 +489,31 @@ class UrEmulator:
         return None if action is None else str(action())
 
     # ---- simulation loop -------------------------------------------------------------------------------------
+    def _queue_command(self, values: Mapping[str, Any]) -> None:
+        """Lockstep: a client's input package, the command of the next period (RtdeServer.input_hook)."""
+        with self._command_cv:
+            self._commands.append(dict(values))
+            self._command_cv.notify()
+
+    def _run_lockstep(self) -> None:
+        while not self._stop.is_set():
+            with self._command_cv:
+                while not self._commands and not self._stop.is_set():
+                    self._command_cv.wait(0.05)
+                if self._stop.is_set():
+                    return
+                values = self._commands.popleft()
+            self.write_inputs(values)
+            try:
+                self._tick()
+            except Exception:
+                self.log.exception("emulator: simulation tick failed; stopping the simulation loop")
+                return
+
     def _run(self) -> None:
+        if self.lockstep:
+            self._run_lockstep()
+            return
         T = self.period
         next_t = time.monotonic()
         while not self._stop.is_set():

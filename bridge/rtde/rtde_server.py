@@ -17,7 +17,7 @@ import select
 import socket
 import threading
 import time
-from typing import Any, Mapping
+from typing import Any, Callable, Mapping
 
 from bridge.rtde import codec, fields
 from bridge.rtde.codec import PacketType, Recipe, TextMessage
@@ -151,6 +151,9 @@ class RtdeServer:
         self.sessions: set[RtdeSession] = set()
         self.input_owner: dict[str, RtdeSession] = {}  # an input field belongs to the one session that set it up
         self.messages_received: list[TextMessage] = []
+        #: where a client's input data package goes (None: straight into the field table, rtde_fields.write_inputs);
+        #: the emulator's lockstep mode queues each package as one period's command (UrEmulator(lockstep=True))
+        self.input_hook: Callable[[Mapping[str, Any]], None] | None = None
         self._stop = threading.Event()
 
     # ---- life cycle ----------------------------------------------------------------------------------------
@@ -320,6 +323,9 @@ class RtdeServer:
         except codec.MalformedPacket as exc:
             s.message(f"bad data package ignored: {exc}")
             self.log.warning("RTDE client %s: %s", s.peer, exc)
+            return
+        if self.input_hook is not None:
+            self.input_hook(values)
             return
         with self.lock:
             self.rtde_fields.write_inputs(values)
