@@ -313,6 +313,63 @@ def test_stalled_host_is_stopped_by_the_controller_side(tmp_path):
     _complete(out)
 
 
+def test_host_stalled_for_200_ms_is_stopped_by_the_controller_side_with_the_real_watchdogs(tmp_path):
+    """`rockwalk run` with the bench's real limits (the servo program's stale-counter fault after 40 ms, its RTDE
+    watchdog after 100 ms, the host watchdog 50 ms -- only the IMU silence limit relaxed to 0.15 s) frozen for
+    200 ms mid-walk (SIGSTOP, SIGCONT): the host's own watchdog is frozen with it, so the program on the
+    controller stops the arm (its stale-counter fault: it says so to the host), and the host, on waking, reads
+    the controller's account from the packages waiting in its socket -- not a stall of its own -- and stops
+    with its run folder (exit 1).
+
+    Precondition: the walk must reach the freeze without a fault of its own. With the real 40-50 ms limits a
+    loaded 2-core machine stops some runs first (correctly: tests/bridge/rtde/ test those trips); such a run is
+    repeated, at most three in all, and if none gets there the test is skipped, saying why."""
+    for attempt in range(3):
+        out = tmp_path / f"run{attempt}"
+        frozen = {}
+        with _emulator(tmp_path, steps=20) as emu:
+            cmd = [sys.executable, "-m", "scripts.rockwalk", "run", "--robot", emu.host, "--imu", emu.imu_url,
+                   "--steps", "20", "--imu-timeout", str(RELAXED_IMU), "--out", str(out), "--quiet", "--no-plots",
+                   "--json"]
+            proc = subprocess.Popen(cmd, cwd=str(REPO), env=dict(os.environ, PYTHONPATH=str(REPO)),
+                                    stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+
+            def freeze(proc=proc, frozen=frozen):
+                frozen["t0"] = time.monotonic()
+                proc.send_signal(signal.SIGSTOP)
+                time.sleep(0.2)
+                proc.send_signal(signal.SIGCONT)
+                frozen["t1"] = time.monotonic()
+
+            watcher = _when_event(out, "release", freeze, timeout=90)
+            try:
+                stdout, stderr = proc.communicate(timeout=120)
+            finally:
+                if proc.poll() is None:
+                    proc.kill()
+            watcher.join(10)
+        lines = stdout.strip().splitlines()
+        s = json.loads(lines[-1]) if lines else {}
+        run = RunFolder(out) if (out / "events.jsonl").exists() else None
+        faults = run.events_of("fault") if run is not None else []
+        # the freeze came first: it was applied, and no fault was logged before it (the events' t is the host's
+        # time.monotonic, the same clock as frozen["t0"])
+        if "t0" in frozen and not any(f["t"] < frozen["t0"] for f in faults):
+            break
+    else:
+        pytest.skip(f"three runs stopped before the freeze on this machine (load {os.getloadavg()[0]:.1f}): "
+                    f"last {s.get('stopped_because')}: {s.get('message')}")
+    assert proc.returncode == 1, (stdout[-500:], stderr[-2000:])
+    assert frozen["t1"] - frozen["t0"] >= 0.2
+    assert s["stopped_because"] == "robot_error", s["message"]
+    said = " | ".join(s["robot_link"]["controller_messages"])
+    assert "command counter stale, stopped" in said, (said, s["message"])  # the program stopped the arm
+    assert "stalled" not in s["message"], s["message"]  # the host read the controller's account on waking
+    assert run.config["relaxed_watchdogs"] is False
+    _complete(out)
+    print(f"attempt {attempt + 1}: the host said {s['message']!r}; the controller said {said!r}")
+
+
 def test_dashboard_commands_of_the_emulated_bench(tmp_path):
     with _emulator(tmp_path, "--release-after", "0") as emu:
         assert emu.dashboard("emulator imu stop") == "emulator: IMU stream off"
