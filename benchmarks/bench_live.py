@@ -18,6 +18,13 @@ Figures printed:
               response, commands that missed their period), p50 / p99 / max
   --busy N    N processes spinning on the CPU during the run (the machine's own load comes on top: load average
               printed)
+  --table     once per rate (125, 500 Hz) and busy load (0, 2 processes), each run in its own process with the
+              other flags given, then one table of the loop timing: compute per period, servo_j lateness
+              (package -> command), package interval, missed commands
+
+    PYTHONPATH=. python benchmarks/bench_live.py --table --steps 20 --relaxed-watchdogs --imu-timeout 0.15
+  --emulator-cost   the emulated bench's CPU time per controller period at 125 and 500 Hz, ticked unpaced (what
+              keeping real time needs of a core)
 """
 from __future__ import annotations
 
@@ -75,7 +82,94 @@ def event_timing(run: RunFolder, truth_csv: Path, link_timing) -> dict:
             "prediction_lead_ms": np.array(lead) * 1e3, "zero_minus_true_ms": err[np.isfinite(err)] * 1e3}
 
 
+def table(argv: list[str], busy_levels=(0, 2), rates=(125, 500)) -> int:
+    """--table: this benchmark once per rate and busy load (each in its own process, `argv`'s other flags passed
+    on), then the loop-timing figures of all of them in one table."""
+    rows = []
+    with tempfile.TemporaryDirectory(prefix="bench-live-table-") as tmp:
+        for rate in rates:
+            for busy in busy_levels:
+                js = Path(tmp) / f"r{rate}_b{busy}.json"
+                cmd = [sys.executable, __file__, *argv, "--rate", str(rate), "--busy", str(busy), "--json", str(js)]
+                print(f"--- {rate} Hz, {busy} busy processes: {' '.join(cmd[1:])}", flush=True)
+                load0 = os.getloadavg()[0]
+                cpu0 = os.times()
+                subprocess.run(cmd, cwd=str(REPO))
+                cpu1 = os.times()
+                fig = json.loads(js.read_text()) if js.exists() else None
+                rows.append((rate, busy, load0, fig, (cpu1.children_user + cpu1.children_system)
+                             - (cpu0.children_user + cpu0.children_system)))
+    print("\nloop timing over real TCP (ms; p50 / p99 / max); load average before each run")
+    print(f"{'rate':>5} {'busy':>4} {'load':>5} {'stopped because':>16} {'steps':>5} {'compute per period':>22} "
+          f"{'servo_j lateness':>22} {'package interval':>22} {'missed':>7} {'run':>4}")
+
+    def cell(d):
+        return "n/a" if not d else f"{d['p50']:.2f} / {d['p99']:.1f} / {d['max']:.0f}"
+
+    for rate, busy, load, fig, _cpu in rows:
+        if fig is None:
+            print(f"{rate:>5} {busy:>4} {load:>5.1f} {'(no figures)':>16}")
+            continue
+        t = fig["robot_link"]["timing"]
+        print(f"{rate:>5} {busy:>4} {load:>5.1f} {fig['stopped_because']:>16} {fig['steps']:>5} "
+              f"{cell(fig['compute_ms']):>22} {cell(t['response_ms']):>22} {cell(t['arrival_ms']):>22} "
+              f"{100 * (t['late_fraction'] or 0):>6.2f}% {t['late_run']:>4}")
+    print("compute per period: the controller's own work in a period (ControllerResult.cost_per_period_s); servo_j "
+          "lateness: from the package's arrival to the servo_j answering it being sent (LinkTiming.response); "
+          "missed: commands that came after the program's next period had read the registers (LinkTiming.late)")
+    return 0
+
+
+class _NullSink:
+    """An IMU line sink that takes every line (bridge.imu_stream's sink interface): the formatting is measured, not
+    a socket."""
+
+    def on_start(self):
+        pass
+
+    def wait(self, timeout):
+        return True
+
+    def write_line(self, line):
+        return True
+
+    def close(self):
+        pass
+
+
+def emulator_cost(rates=(125, 500), seconds: float = 4.0) -> int:
+    """--emulator-cost: the emulated bench's CPU per controller period, ticked as fast as it goes (no client,
+    the arm held, the object released and rocking, the IMU formatted as $RWIMU lines): what real time needs."""
+    from bridge.emulated_bench import EmulatedBench
+    from bridge.rtde.emulator import UrEmulator
+
+    print(f"emulated bench (twin scene + simulated BNO055 + RTDE outputs), ticked without pacing; load average "
+          f"{os.getloadavg()[0]:.2f}, {os.cpu_count()} cores")
+    for rate in rates:
+        bench = EmulatedBench(load_gait("default"), sink=_NullSink(), release_at=0.0)
+        emu = UrEmulator(bench, host="127.0.0.1", rtde_port=0, dashboard_port=0, script_port=0,
+                         controller_version="5.11" if rate == 500 else "3.15", start=False, realtime=False)
+        try:
+            n = int(seconds * rate)
+            c0, w0 = time.process_time(), time.perf_counter()
+            for _ in range(n):
+                emu.tick()
+            cpu, wall = time.process_time() - c0, time.perf_counter() - w0
+        finally:
+            emu.close()
+            bench.close()
+        per = cpu / n
+        print(f"  {rate} Hz: {n} periods ({seconds:g} s simulated), CPU {1e3 * per:.3f} ms per period = "
+              f"{100 * per * rate:.1f} % of a core for real time (wall {1e3 * wall / n:.3f} ms per period)")
+    return 0
+
+
 def main(argv=None) -> int:
+    argv = sys.argv[1:] if argv is None else list(argv)
+    if "--table" in argv:
+        return table([a for a in argv if a != "--table"])
+    if "--emulator-cost" in argv:
+        return emulator_cost()
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--rate", type=int, choices=(125, 500), default=125)
     ap.add_argument("--steps", type=int, default=20)
@@ -88,6 +182,8 @@ def main(argv=None) -> int:
                     help="bridge.live_run.LiveRunConfig.relaxed_watchdogs (a loaded machine)")
     ap.add_argument("--out", default=None, help="run folder (default: a temporary one, removed)")
     ap.add_argument("--json", default=None, metavar="FILE", help="also write the figures as JSON")
+    ap.add_argument("--table", action="store_true", help="125 and 500 Hz, 0 and 2 busy processes: one table")
+    ap.add_argument("--emulator-cost", action="store_true", help="the emulated bench's CPU per period, unpaced")
     a = ap.parse_args(argv)
     host = free_host()
     version = "5.11" if a.rate == 500 else "3.15"
@@ -172,11 +268,13 @@ def main(argv=None) -> int:
           f"{pct(np.abs(et['zero_minus_true_ms']))} (abs)")
     fig["events"] = {k: (v.tolist() if isinstance(v, np.ndarray) else v) for k, v in et.items()}
     print(f"loop: period seen by the host (ms) {pct(np.diff(ts), 1e3)}; compute per period (ms) {pct(cost, 1e3)}")
-    print(f"  servo stream: {lt['packages']} packages; arrival interval (ms) p50 {lt['arrival_ms']['p50']:.2f}, "
-          f"p99 {lt['arrival_ms']['p99']:.2f}, max {lt['arrival_ms']['max']:.2f}; package -> servo_j (ms) p50 "
-          f"{lt['response_ms']['p50']:.2f}, p99 {lt['response_ms']['p99']:.2f}, max {lt['response_ms']['max']:.2f}; "
-          f"commands that missed their period: {lt['late']} ({100 * (lt['late_fraction'] or 0):.2f} %), at most "
-          f"{lt['late_run']} in a row; safety filter scaled {s['robot_link']['scaled']}")
+    def ms(d):
+        return "n/a" if d is None else f"p50 {d['p50']:.2f}, p99 {d['p99']:.2f}, max {d['max']:.2f}"
+
+    print(f"  servo stream: {lt['packages']} packages; arrival interval (ms) {ms(lt['arrival_ms'])}; package -> "
+          f"servo_j (ms) {ms(lt['response_ms'])}; commands that missed their period: {lt['late']} "
+          f"({100 * (lt['late_fraction'] or 0):.2f} %), at most {lt['late_run']} in a row; safety filter scaled "
+          f"{s['robot_link']['scaled']}")
     print(f"  the emulator's clock ran at {clock_ratio:.3f} of the host's while servoing (1: real time; below: it "
           f"fell behind and restarted its clock, a loaded machine)")
     il = s["imu_link"]
