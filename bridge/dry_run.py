@@ -23,6 +23,7 @@ from typing import Any
 import numpy as np
 
 from bridge.interrupts import sigterm_as_interrupt
+from bridge.preflight import check_reachable
 from bridge.pybullet_backend import PyBulletRobot
 from bridge.safety import SafetyConfig
 from twin.control.config import ControllerConfig, Workcell
@@ -174,43 +175,6 @@ def twin_workcell(scene_cfg: SceneConfig) -> Workcell:
 
 def _check_reachable(ccfg: ControllerConfig, scene: Scene, gait: GaitConfig, start_xy, prediction) -> None:
     check_reachable(ccfg, scene.arm.joint_positions(), gait, prediction)
-
-
-def check_reachable(ccfg: ControllerConfig, q0, gait: GaitConfig, prediction) -> None:
-    """Before any motion: the goal (or, in heading mode, the walk the prediction expects) within the arm's
-    reach along the whole way (twin.control.workspace), from the arm's joints q0 at the start. A goal out of
-    reach is an error; a step count that would walk out of reach is one too (the walk would stop at the edge)."""
-    from twin.control.workspace import expected_path, first_unreachable
-    from twin.model import ur10, ur10_fast
-
-    w = ccfg.workcell
-    params = ur10.UR10 if w.arm == "ur10" else ur10.UR10E
-    tool = ur10_fast.fk(q0, params)
-    t_wb = w.world_from_base()
-    apex_b = tool[:3, :3] @ np.asarray(w.tcp_offset) + tool[:3, 3]
-    apex_w = t_wb[:3, :3] @ apex_b + t_wb[:3, 3]
-    if gait.goal is not None:
-        bad = first_unreachable(w, tool, q0, apex_w, np.array(gait.goal))
-        if bad is not None:
-            s, at, why = bad
-            raise ValueError(f"--goal {gait.goal[0]:g} {gait.goal[1]:g}: out of the arm's reach: {s:.2f} m along the "
-                             f"way the apex would be at ({at[0]:.2f}, {at[1]:.2f}) m: {why}")
-        return
-    way = np.asarray(prediction.waypoints, dtype=float) if prediction is not None else np.zeros((0, 3))
-    if len(way) >= 2:
-        # the path the prediction walks (the 3D model, the same rule: a turning walk's A' also jogs sideways at
-        # every turn, about |GA'| times the turn, so its circle is wider than the turns alone make it)
-        path = way[:, :2] - way[0, :2] + apex_w[:2]
-        length = float(np.sum(np.linalg.norm(np.diff(path[::2], axis=0), axis=1)))  # along the pairs: no zigzag
-    else:
-        length = 0.016 * gait.steps
-        path = expected_path(apex_w[:2], gait.heading, length, gait.turn_per_pair, 2.0 * length / max(gait.steps, 1))
-    bad = first_unreachable(w, tool, q0, apex_w, path)
-    if bad is not None:
-        s, at, why = bad
-        raise ValueError(f"--steps {gait.steps}: the walk (about {length:.2f} m) leaves the arm's reach after about "
-                         f"{s:.2f} m, at ({at[0]:.2f}, {at[1]:.2f}) m ({why}): walk fewer steps, turn (--turn-deg) "
-                         f"or give a --goal")
 
 
 @dataclass

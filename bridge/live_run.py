@@ -10,7 +10,7 @@ columns the twin adds.
             time.monotonic() arrival times, the robot's clock -- the controller compares the two
     log     twin.runs.folder.RunWriter
 
-Before any motion (`premotion_checks`, each printed): the robot's mode, safety mode and runtime state, its
+Before any motion (`premotion_checks`, bridge.preflight, each printed): the robot's mode, safety mode and runtime state, its
 controller version and rate; the IMU's rate, calibration byte and mount; the apex reachable along the whole
 planned walk (twin.control.workspace, as the dry run checks it); the arming flag for a robot not on loopback;
 the gait's declared speed caps against the safety filter's (a gait that needs more is refused unless the
@@ -43,10 +43,11 @@ from typing import Any, Callable
 
 import numpy as np
 
+from bridge.preflight import LiveRunRefused, calib_fields, check_caps, premotion_checks, recovery_advice
 from bridge.safety import SafetyConfig, check_address_armed, is_loopback
 from twin.control.config import ControllerConfig, Workcell
 from twin.model.gait import GaitConfig
-from twin.robot.interfaces import RobotError, RobotMode, RuntimeState, SafetyMode
+from twin.robot.interfaces import RobotError
 
 #: the arm counts as at the start pose within this (largest joint difference, rad): nothing to approach
 START_TOLERANCE = 0.01
@@ -109,14 +110,6 @@ class LiveRunResult:
     link_timing: Any = None  # bridge.rtde.backend.LinkTiming of the run (host -> controller time map)
 
 
-class LiveRunRefused(ValueError):
-    """A pre-motion check failed (nothing moved); `flag` names the setting to change."""
-
-    def __init__(self, flag: str, message: str):
-        self.flag = flag
-        super().__init__(f"{flag}: {message}")
-
-
 # ---- settings -----------------------------------------------------------------------------------------------
 def controller_config(cfg: LiveRunConfig) -> ControllerConfig:
     from bridge.dry_run import twin_workcell
@@ -142,17 +135,7 @@ def safety_config(cfg: LiveRunConfig, ccfg: ControllerConfig) -> SafetyConfig:
     base = SafetyConfig()
     frac = base.speed_fraction if cfg.speed_fraction is None else float(cfg.speed_fraction)
     tcp = base.tcp_speed_max if cfg.tcp_speed_max is None else float(cfg.tcp_speed_max)
-    if gait.speed_fraction > frac + 1e-12:
-        raise LiveRunRefused("--speed-fraction", f"the gait {gait.name!r} declares joint speeds up to "
-                                                 f"{gait.speed_fraction:g} of the UR10's maxima; the safety filter "
-                                                 f"allows {frac:g}: raise it with --speed-fraction "
-                                                 f"{gait.speed_fraction:g} once the robot's own safety limits allow "
-                                                 f"it, or choose a slower gait")
-    if gait.tcp_speed_max > tcp + 1e-12:
-        raise LiveRunRefused("--tcp-speed-max", f"the gait {gait.name!r} declares a TCP speed up to "
-                                                f"{gait.tcp_speed_max:g} m/s; the safety filter allows {tcp:g} m/s: "
-                                                f"raise it with --tcp-speed-max {gait.tcp_speed_max:g} once the "
-                                                f"robot's own safety limits allow it, or choose a slower gait")
+    check_caps(gait, frac, tcp)
     # jump_policy "scale": a command that comes a period late (the host missed a package: a loaded machine) is
     # two periods ahead on the controller's time-parameterised path; it is shortened along the path to the
     # per-period cap (counted, summary.json robot_link.scaled) instead of aborting the walk. The dry run never
@@ -195,92 +178,6 @@ def start_pose(ccfg: ControllerConfig, start_xy, q_ref) -> np.ndarray:
     t_base = np.linalg.inv(w.world_from_base()) @ t_world
     params = ur10.UR10 if w.arm == "ur10" else ur10.UR10E
     return np.asarray(ur10_fast.ik_nearest(t_base, np.asarray(q_ref, dtype=float), params), dtype=float)
-
-
-# ---- pre-motion checks --------------------------------------------------------------------------------------
-def _name(enum_cls, v) -> str:
-    try:
-        return enum_cls(int(v)).name
-    except ValueError:
-        return str(v)
-
-
-def calib_fields(calib: int) -> dict:
-    """The BNO055's CALIB_STAT byte: sys, gyro, accel, mag, 0..3 each."""
-    c = int(calib)
-    return {"sys": (c >> 6) & 3, "gyro": (c >> 4) & 3, "accel": (c >> 2) & 3, "mag": c & 3}
-
-
-def imu_check(imu, seconds: float) -> dict:
-    """Read the IMU for `seconds`: its rate (from the device clock), the calibration byte of the last sample."""
-    t_end = time.monotonic() + seconds
-    got = []
-    while time.monotonic() < t_end:
-        s = imu.read(timeout=max(0.0, min(0.1, t_end - time.monotonic())))
-        if s is not None:
-            got.append(s)
-    if len(got) < 3:
-        raise LiveRunRefused("--imu", f"{len(got)} samples in {seconds:g} s: is the IMU streaming there?")
-    span = got[-1].t_device - got[0].t_device
-    rate = (len(got) - 1) / span if span > 0 else math.nan
-    return {"samples": len(got), "rate_hz": rate, "calib": int(got[-1].calib),
-            "calib_fields": calib_fields(got[-1].calib)}
-
-
-def premotion_checks(robot, imu, ccfg: ControllerConfig, cfg: LiveRunConfig, mount, report: Callable[[str], None],
-                     prediction=None, q_start=None) -> dict:
-    """Each check printed with `report`; LiveRunRefused (nothing moved) when one fails. Returns the figures."""
-    from bridge.dry_run import check_reachable
-
-    st = robot.last_state
-    version = ".".join(str(v) for v in (robot.client.controller_version or ()))
-    out: dict = {"robot": cfg.robot, "loopback": is_loopback(cfg.robot), "armed": cfg.armed,
-                 "controller_version": version, "rate_hz": 1.0 / robot.period,
-                 "robot_mode": _name(RobotMode, st.robot_mode), "safety_mode": _name(SafetyMode, st.safety_mode),
-                 "runtime_state": _name(RuntimeState, st.runtime_state)}
-    report(f"robot {cfg.robot}: " + ("loopback (no arming needed)" if out["loopback"] else
-                                    "NOT loopback, armed with --arm: it will move"))
-    report(f"  controller {version or '?'}, {out['rate_hz']:.0f} Hz (period {1e3 * robot.period:.0f} ms); robot mode "
-           f"{out['robot_mode']}, safety mode {out['safety_mode']}, program {out['runtime_state']} "
-           f"(rockwalk_servo running)")
-    if not st.can_move:
-        raise LiveRunRefused("--robot", f"the robot cannot take motion (robot mode {out['robot_mode']}, safety "
-                                        f"{out['safety_mode']}, program {out['runtime_state']})")
-    f = robot.filter.config
-    report(f"  safety filter: joints {f.speed_fraction:g} of the maxima, TCP {f.tcp_speed_max:g} m/s, stop "
-           f"{f.stop_decel:g} rad/s^2, host watchdog {1e3 * f.watchdog_timeout:.0f} ms; the gait "
-           f"{ccfg.gait.name!r} declares {ccfg.gait.speed_fraction:g} and {ccfg.gait.tcp_speed_max:g} m/s: ok")
-    out["safety"] = {"speed_fraction": f.speed_fraction, "tcp_speed_max": f.tcp_speed_max,
-                     "gait_speed_fraction": ccfg.gait.speed_fraction, "gait_tcp_speed_max": ccfg.gait.tcp_speed_max}
-    i = imu_check(imu, cfg.imu_check)
-    out["imu"] = i
-    c = i["calib_fields"]
-    report(f"IMU {cfg.imu}: {i['rate_hz']:.1f} Hz ({i['samples']} samples in {cfg.imu_check:g} s), calibration "
-           f"sys {c['sys']} gyro {c['gyro']} accel {c['accel']} mag {c['mag']}")
-    if not 80.0 <= i["rate_hz"] <= 120.0:
-        raise LiveRunRefused("--imu", f"the IMU streams at {i['rate_hz']:.1f} Hz; the estimator expects the "
-                                      f"BNO055's 100 Hz")
-    if c["gyro"] < 3 or c["accel"] < 1:
-        report("  warning: the BNO055 is not calibrated yet (gyro < 3 or accel < 1): keep it still a few seconds")
-    if mount is None:
-        report("  mount: none given (sensor axes = object axes); calibrate with `rockwalk calibrate-mount`")
-        out["mount"] = None
-    else:
-        rpy = [round(math.degrees(a), 2) for a in mount.rpy]
-        report(f"  mount: {cfg.mount} (roll/pitch/yaw {rpy[0]} {rpy[1]} {rpy[2]} deg)")
-        out["mount"] = {"file": cfg.mount, "rpy_deg": rpy}
-    q0 = np.asarray(st.q if q_start is None else q_start, dtype=float)
-    try:
-        check_reachable(ccfg, q0, ccfg.gait, prediction)
-    except ValueError as exc:
-        flag, _, why = str(exc).partition(": ")
-        raise LiveRunRefused(flag if flag.startswith("--") else "--steps", why or str(exc)) from None
-    length = prediction.displacement if prediction is not None else 0.016 * ccfg.gait.steps
-    what = (f"the goal {ccfg.gait.goal}" if ccfg.gait.goal is not None else
-            f"the planned walk ({ccfg.gait.steps} steps, about {length:.2f} m)")
-    report(f"apex reachable along {what}: yes (twin.control.workspace, zigzag band included)")
-    out["reachable"] = True
-    return out
 
 
 # ---- the run ------------------------------------------------------------------------------------------------
@@ -506,26 +403,6 @@ def run_live(cfg: LiveRunConfig, out: str | Path, *, report: Callable[[str], Non
             report(f"warning: plots failed: {type(exc).__name__}: {exc}")
     return LiveRunResult(out=out, controller=ctl.result if ctl is not None else None, summary=summary, checks=checks,
                          link_timing=robot.timing)
-
-
-def recovery_advice(message: str) -> str:
-    """What the operator does after a robot fault, from its message."""
-    m = message.lower()
-    if "protective" in m:
-        return ("protective stop: find what the arm touched, clear the cell, then on the teach pendant (or "
-                "the dashboard: `unlock protective stop`) release the stop; start `rockwalk run` again (it "
-                "uploads its program anew)")
-    if "emergency" in m:
-        return "emergency stop: release the button, power on and release the brakes, then start `rockwalk run` again"
-    if "link" in m or "package" in m or "closed the connection" in m:
-        return ("the RTDE link dropped: check the controller is on and the cable/network; the program's watchdog "
-                "stopped the arm; start `rockwalk run` again")
-    if "stale" in m or "fault" in m:
-        return ("the servo program stopped the arm (commands came too late: a stalled host); start `rockwalk run` "
-                "again on a less loaded machine")
-    if "watchdog" in m:
-        return "the host watchdog stopped the arm (the controller loop stalled); start `rockwalk run` again"
-    return "check the robot's state on the pendant, then start `rockwalk run` again"
 
 
 def _live_figures(path: Path, result, gait: GaitConfig, start_xy) -> dict:

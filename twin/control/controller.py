@@ -3,7 +3,8 @@
 Why this file is long (about 700 lines): it is one state machine whose phases, zero handling, relocations,
 supervision and logging share the run state (the held pose, the running move, the tracked heading and caged
 point, the regulator); what stands alone is beside it: twin.control.relocation (the move and its joint path),
-twin.control.phases (phases, stop reasons, the result), twin.control.config, twin.control.workspace.
+twin.control.phases (phases, stop reasons, the result), twin.control.supervision (the stop decisions),
+twin.control.config, twin.control.workspace.
 
 It talks to a Robot (sync / servo_j / stop), an Imu (read) and a Clock (now) -- twin.robot.interfaces -- and
 nothing else: which backend drives the arm, it never knows. Each control period:
@@ -27,7 +28,7 @@ pose, then the estimator's psi_dot integrated). Each period the servo target is 
 Zeros are taken strictly alternating in side (the counter-roll during a move makes a turning point on the near
 side: it is not the end of a step).
 
-Supervision stops the walk and holds the apex (the arm decelerates and stays): fall (tilt or rocking angle
+Supervision (its decisions: twin.control.supervision) stops the walk and holds the apex (the arm decelerates and stays): fall (tilt or rocking angle
 outside the safe range, or the estimator re-initialised mid-walk), stall (no zero within
 `stall_periods` free-rocking periods), collapse (amplitude below `collapse_fraction` of the commanded one at two
 zeros in a row), workspace (the next relocation unreachable), IMU silent for `imu_timeout`, and any RobotError
@@ -43,8 +44,9 @@ import time
 import numpy as np
 
 from twin.control.config import ControllerConfig
-from twin.control.phases import FAULTS, ControllerResult, NullLog, Phase, RunLog, StopReason
+from twin.control.phases import ControllerResult, NullLog, Phase, RunLog, StopReason
 from twin.control.relocation import JointPathPlanner, Relocation, Unreachable
+from twin.control import supervision
 from twin.estimation.heading import HeadingTracker
 from twin.estimation.estimator import EstimatorConfig, RockingEstimate, RockingEstimator
 from twin.estimation.mount import MountConfig
@@ -317,12 +319,9 @@ class RockWalkController:
         if est.reset and self.phase is Phase.WALK:
             # the filter started again (the motion left its model for a moment: a knock, or a jolt of the arm);
             # whether the object fell, the measured tilt says (the fused orientation, not the filter's state)
-            sup = self.config.supervisor
             z = self.estimator.last_z
-            if (z is None or not abs(float(z[0]) - self.theta_eq) <= sup.tilt_margin
-                    or not abs(float(z[1])) <= sup.phi_max):
-                self._stop(StopReason.FALL, "the estimator re-initialised while walking and the measured tilt is "
-                                            "outside the safe range (the motion left its model)")
+            if supervision.reset_fell(z, self.theta_eq, self.config.supervisor):
+                self._stop(StopReason.FALL, supervision.RESET_FALL_MESSAGE)
                 return
             self.resets += 1
             self.log.event("estimator_reset", now, theta_measured=float(z[0]), phi_measured=float(z[1]))
@@ -334,45 +333,29 @@ class RockWalkController:
 
     # ---- supervision ---------------------------------------------------------------------------------------
     def _supervise(self, now: float) -> None:
-        sup = self.config.supervisor
-        if self.last_sample_host is None:
-            if now - self.t_begin > sup.imu_timeout + 0.5:  # nothing ever came
-                self._stop(StopReason.IMU_SILENT, f"no IMU sample within {sup.imu_timeout + 0.5:.2f} s of the start")
-            return
-        if now - self.last_sample_host > sup.imu_timeout:
-            self._stop(StopReason.IMU_SILENT, f"IMU silent for {now - self.last_sample_host:.3f} s "
-                                              f"(limit {sup.imu_timeout} s)")
-            return
-        est = self.est
-        if est is None:
-            return
-        if self.phase in (Phase.WALK, Phase.SWING_UP) and not self._moved_within(now - sup.after_move, now):
-            # not during a relocation (and `after_move` after it): the fused orientation the estimator reads is
-            # off by the apex's acceleration then (the BNO055 takes it for tilt), and the fixed-apex model too
-            if abs(est.theta - self.theta_eq) > sup.tilt_margin or abs(est.phi) > sup.phi_max:
-                self._stop(StopReason.FALL, f"the object left the safe range: theta {math.degrees(est.theta):.1f}"
-                                            f" deg (equilibrium {math.degrees(self.theta_eq):.1f}), phi "
-                                            f"{math.degrees(est.phi):.1f} deg")
-                return
-        if self.phase is Phase.WALK and self.t_last_zero is not None:
-            if now - self.t_last_zero > sup.stall_periods * self.period_free and not self._moving(now):
-                self._stop(StopReason.STALL, f"no zero for {now - self.t_last_zero:.2f} s "
-                                             f"({sup.stall_periods} free periods)")
-                return
-        if self.phase is Phase.HOLD and now - self.t_begin > sup.release_timeout:
-            self._stop(StopReason.RELEASE_TIMEOUT, f"no release within {sup.release_timeout} s")
+        """twin.control.supervision.supervise on the run state: a stop it calls for is made."""
+        verdict = supervision.supervise(now, self.config.supervisor, phase=self.phase, t_begin=self.t_begin,
+                                        last_sample=self.last_sample_host, est=self.est, theta_eq=self.theta_eq,
+                                        t_last_zero=self.t_last_zero, period_free=self.period_free,
+                                        running=self._running(), last=self._last_move(), lag=self.lag)
+        if verdict is not None:
+            self._stop(*verdict)
+
+    def _running(self) -> tuple[float, float] | None:
+        """(t_start, t_end) of the relocation in progress, or None."""
+        return None if self.move is None else (self.move.t_start, self.move.t_end)
+
+    def _last_move(self) -> tuple[float, float] | None:
+        """(t_start, t_end) of the last finished relocation, or None."""
+        return None if self.move_end is None else (self.move_start, self.move_end)
 
     def _moved_within(self, t0: float, t1: float) -> bool:
         """A relocation ran (as the arm executes it: until the lag after its end) at some time in [t0, t1]."""
-        if self.move is not None and self.move.t_start <= t1 and self.move.t_end + self.lag >= t0:
-            return True
-        return self.move_end is not None and self.move_start <= t1 and self.move_end + self.lag >= t0
+        return supervision.moved_within(t0, t1, self._running(), self._last_move(), self.lag)
 
     def _moving(self, now: float) -> bool:
         """A relocation runs at `now` (its end as the arm executes it: the lag after the commands)."""
-        if self.move is not None:
-            return self.move.t_start <= now <= self.move.t_end + self.lag
-        return self.move_end is not None and self.move_start <= now <= self.move_end + self.lag
+        return supervision.moving(now, self._running(), self._last_move(), self.lag)
 
     # ---- zeros and relocations -----------------------------------------------------------------------------
     def _on_zero(self, ev: ZeroVelocityEvent, now: float) -> None:
@@ -426,13 +409,10 @@ class RockWalkController:
             self.result.step_zero_times.append(ev.t_zero_host)
             self.result.apex_waypoints.append(apex_w.tolist())
             self.result.contacts.append(contact_w.tolist())
-            if amp < sup.collapse_fraction * gait.rock:
-                self.low_amplitude += 1
-                if self.low_amplitude >= 2:
-                    self._stop(StopReason.COLLAPSE, f"the amplitude collapsed to {math.degrees(amp):.1f} deg")
-                    return
-            else:
-                self.low_amplitude = 0
+            self.low_amplitude, collapsed = supervision.collapse(amp, gait.rock, self.low_amplitude, sup)
+            if collapsed:
+                self._stop(StopReason.COLLAPSE, supervision.collapse_message(amp))
+                return
             if self.steps >= gait.steps and gait.goal is None:
                 self._stop(StopReason.STEPS, f"{self.steps} steps done")
                 return
@@ -558,7 +538,7 @@ class RockWalkController:
         sup = self.config.supervisor
         if self.phase is Phase.HOLD:
             est = self.est
-            if est is not None and now - self.t_begin > 0.3 and abs(est.phi_dot) > sup.release_speed:
+            if est is not None and supervision.released(now, self.t_begin, est.phi_dot, sup):
                 self.phase = Phase.WALK
                 self.estimator.held(False)
                 self.result.t_release = now
@@ -611,11 +591,12 @@ class RockWalkController:
 
     # ---- stopping ------------------------------------------------------------------------------------------
     def _stop(self, why: StopReason, message: str) -> None:
-        if self.phase in (Phase.FINISH, Phase.ABORT, Phase.DONE):
+        phase = supervision.stop_phase(self.phase, why)
+        if phase is None:
             return
         now = self.clock.now()
-        fault = why in FAULTS
-        self.phase = Phase.ABORT if fault else Phase.FINISH
+        fault = phase is Phase.ABORT
+        self.phase = phase
         self.result.stopped_because = why.value
         self.result.fault = fault
         self.result.message = message
@@ -648,12 +629,12 @@ class RockWalkController:
                     return
             self._stop_arm()
             self._stop_at = now
-        if self._stop_at is not None and now - self._stop_at >= self.config.supervisor.settle_time:
+        if supervision.settled(now, self._stop_at, self.config.supervisor):
             self.phase = Phase.DONE
 
     def _robot_failed(self, exc: RobotError) -> None:
         now = self.clock.now()
-        if self.phase not in (Phase.FINISH, Phase.ABORT, Phase.DONE):
+        if self.phase not in supervision.STOPPING:
             self.result.stopped_because = StopReason.ROBOT_ERROR.value
             self.result.fault = True
             self.result.message = f"{type(exc).__name__}: {exc}"
