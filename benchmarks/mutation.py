@@ -41,6 +41,9 @@ TESTS = {
     "bridge/imu_clock.py": ["tests/bridge/test_imu_protocol.py"],
     "bridge/rtde/codec.py": ["tests/bridge/rtde/test_codec.py"],
     "twin/model/planner.py": ["tests/model/test_planner.py"],
+    "twin/control/supervision.py": ["tests/control/test_supervision.py"],
+    "twin/control/workspace.py": ["tests/control/test_workspace.py"],
+    "bridge/preflight.py": ["tests/bridge/test_preflight.py"],
 }
 # what the scratch copy holds (the packages the tests import, the test tree, pytest's configuration)
 COPY = ["twin", "bridge", "scripts", "urdf", "tests", "pytest.ini", "setup.py"]

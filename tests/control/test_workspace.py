@@ -1,0 +1,160 @@
+"""twin.control.workspace: the walk's mean path, and the first point of the walk's band the arm cannot reach --
+the workspace edge the live and dry runs check before any motion. The reach is checked against its own
+definition (tool0's distance from the shoulder, the UR10's d1 above the base) computed here independently."""
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import numpy as np
+import pytest
+
+from twin.control.config import Workcell
+from twin.control.workspace import expected_path, first_unreachable
+from twin.model import ur10, ur10_fast
+
+EPS = 2.0 ** -30
+# the arm's base 0.9 m behind the origin, facing +y, on a 1 m pedestal (the twin's workcell); apex = tool0
+# (tcp_offset 0), so the band is symmetric about x = 0 for a walk along y
+WC = Workcell(base_position=(0.0, -0.9, 1.0), base_yaw=math.pi / 2, tcp_offset=(0.0, 0.0, 0.0), floor_height=0.0)
+Q_REF = np.array([math.pi / 2, -1.2, 1.6, -1.9, -1.5708, 0.0])
+
+
+def _segments(p):
+    d = np.diff(p, axis=0)
+    return np.hypot(d[:, 0], d[:, 1]), np.arctan2(d[:, 1], d[:, 0])
+
+
+def test_expected_path_straight_points_every_spacing():
+    p = expected_path((0.25, -0.5), 0.5, 0.5, spacing=0.125)
+    assert p.shape == (5, 2)
+    assert p[0].tolist() == [0.25, -0.5]
+    lengths, angles = _segments(p)
+    assert lengths == pytest.approx([0.125] * 4, abs=1e-15)
+    assert angles == pytest.approx([0.5] * 4, abs=1e-12)
+    assert expected_path((0, 0), 0.0, 0.5 + EPS, spacing=0.125).shape == (6, 2)  # a part spacing is a point more
+    assert expected_path((0, 0), 0.0, 0.0, spacing=0.125).shape == (2, 2)  # never fewer than one segment
+    # the defaults: every 0.02 m, straight
+    p = expected_path(np.array([1.0, 2.0, 3.0]), math.pi / 2, 0.1)
+    assert p.shape == (6, 2) and p[0].tolist() == [1.0, 2.0]
+    lengths, angles = _segments(p)
+    assert lengths == pytest.approx([0.02] * 5, abs=1e-15)
+    assert angles == pytest.approx([math.pi / 2] * 5, abs=1e-12)
+
+
+@pytest.mark.parametrize("turn", [0.25, -0.25])
+def test_expected_path_turns_by_turn_per_pair_every_pair_length(turn):
+    p = expected_path((0.0, 0.0), 0.0, 1.0, turn_per_pair=turn, pair_length=0.5, spacing=0.125)
+    lengths, angles = _segments(p)
+    assert lengths == pytest.approx([0.125] * 8, abs=1e-15)
+    # each segment's heading is the turn per pair times the pairs walked by its end: turn x 0.125 / 0.5 a segment
+    assert angles == pytest.approx([turn * 0.25 * (k + 1) for k in range(8)], abs=1e-12)
+    # the default pair length: 0.03 m
+    _, a = _segments(expected_path((0.0, 0.0), 0.0, 0.06, turn_per_pair=turn))
+    assert a == pytest.approx([turn * 0.02 / 0.03 * (k + 1) for k in range(3)], abs=1e-12)
+    # no pair length: no turn (and no division by zero)
+    _, a = _segments(expected_path((0.0, 0.0), 0.0, 0.5, turn_per_pair=turn, pair_length=0.0, spacing=0.125))
+    assert a == pytest.approx([0.0] * 4, abs=1e-15)
+
+
+def _start(apex_xy=(0.0, 0.0), height=1.0):
+    """tool0 (base frame) with its orientation at Q_REF, moved so that the apex (= tool0 here) is at apex_xy at
+    `height`; the joints there; the apex (world)."""
+    t = ur10_fast.fk(Q_REF, ur10.UR10)
+    aw = np.array([apex_xy[0], apex_xy[1], height])
+    t[:3, 3] = np.linalg.inv(WC.world_from_base())[:3, :3] @ aw + np.linalg.inv(WC.world_from_base())[:3, 3]
+    q = ur10_fast.ik_nearest(t, Q_REF)
+    return t, q, aw
+
+
+def _shoulder_distance(aw) -> float:
+    """tool0's distance from the shoulder (world): the base at (0, -0.9, 1), the shoulder d1 above it."""
+    return float(np.linalg.norm(np.asarray(aw) - np.array([0.0, -0.9, 1.0 + ur10.UR10.d1])))
+
+
+def _first_out(points, reach) -> int:
+    return next(k for k, a in enumerate(points) if _shoulder_distance(a) > reach)
+
+
+def test_first_unreachable_none_inside_the_reach():
+    tool, q, aw = _start()
+    assert first_unreachable(WC, tool, q, aw, np.array([[0.0, 0.0], [0.0, 0.1], [0.05, 0.2]])) is None
+    assert first_unreachable(WC, tool, q, aw, np.array([0.1, 0.1])) is None  # a goal
+
+
+def test_first_unreachable_goal_walked_in_steps_of_at_most_2_cm():
+    tool, q, aw = _start()
+    goal = np.array([0.0, 1.0])
+    s, at, why = first_unreachable(WC, tool, q, aw, goal, swing=0.0)
+    # the independent expectation: the straight line from the start in ceil(1 / 0.02) = 50 equal steps, the first
+    # point farther than the reach from the shoulder
+    line = [np.array([0.0, y, 1.0]) for y in np.linspace(0.0, 1.0, 51)]
+    k = _first_out(line, WC.reach)
+    assert at == pytest.approx(line[k], abs=1e-12)
+    assert s == pytest.approx(0.02 * k, abs=1e-12)
+    assert why == f"tool0 {_shoulder_distance(line[k]):.2f} m from the shoulder (reach {WC.reach} m)"
+    # a goal 1.01 m away: 51 steps, not 50
+    s2, at2, _ = first_unreachable(WC, tool, q, aw, np.array([0.0, 1.01]), swing=0.0)
+    line2 = [np.array([0.0, y, 1.0]) for y in np.linspace(0.0, 1.01, 52)]
+    k2 = _first_out(line2, WC.reach)
+    assert at2 == pytest.approx(line2[k2], abs=1e-12) and s2 == pytest.approx(1.01 / 51 * k2, abs=1e-12)
+
+
+def test_first_unreachable_reach_is_the_workcell_s():
+    tool, q, aw = _start()
+    path = np.array([[0.0, 0.02 * k] for k in range(60)])
+    line = [np.array([0.0, y, 1.0]) for y, in path[:, 1:]]
+    for reach in (1.1, 1.2, 1.25):
+        wc = dataclasses.replace(WC, reach=reach)
+        s, at, why = first_unreachable(wc, tool, q, aw, path, swing=0.0)
+        k = _first_out(line, reach)
+        assert at == pytest.approx(line[k], abs=1e-12) and s == pytest.approx(0.02 * k, abs=1e-12), reach
+        assert why.endswith(f"(reach {reach} m)")
+
+
+def test_first_unreachable_the_swing_both_sides():
+    # a walk along +y from the base: the band's sides are at x = -swing and x = +swing, equally far from the
+    # shoulder; the left one (of the walking direction) is checked first
+    tool, q, aw = _start()
+    path = np.array([[0.0, 0.02 * k] for k in range(60)])
+    centre = first_unreachable(WC, tool, q, aw, path, swing=0.0)
+    for swing in (0.3, 0.08):
+        s, at, why = first_unreachable(WC, tool, q, aw, path, swing=swing)
+        band = [np.array([x, y, 1.0]) for y in path[:, 1] for x in (0.0, -swing, swing)]
+        k = _first_out(band, WC.reach)
+        assert at == pytest.approx(band[k], abs=1e-12), swing
+        assert s == pytest.approx(0.02 * (k // 3), abs=1e-12) and s <= centre[0]
+        if swing == 0.3:  # both sides out well before the centre
+            assert at[0] == pytest.approx(-swing, abs=1e-12) and s < centre[0] - 0.02
+    # walking along -y (towards the base): the left side is +x
+    back = np.array([[0.0, 0.2 - 0.02 * k] for k in range(11)])
+    _, at, _ = first_unreachable(WC, tool, q, aw, back, swing=0.6)
+    assert at[0] == pytest.approx(0.6, abs=1e-12)
+    # the default swing is 8 cm
+    assert first_unreachable(WC, tool, q, aw, path)[1] == pytest.approx(
+        first_unreachable(WC, tool, q, aw, path, swing=0.08)[1], abs=1e-12)
+
+
+def test_first_unreachable_without_an_ik_solution():
+    # a workcell claiming more reach than the arm has: the distance test passes, the IK finds no pose
+    wc = dataclasses.replace(WC, reach=1.4)
+    tool, q, aw = _start()
+    path = np.array([[0.0, 0.05 * k] for k in range(40)])
+    s, at, why = first_unreachable(wc, tool, q, aw, path, swing=0.0)
+    assert why == "no IK solution"
+    assert 1.25 < _shoulder_distance(at) <= 1.4  # past what the arm reaches (about 1.3 m), within the claimed
+    assert s == pytest.approx(at[1], abs=1e-12)
+    with pytest.raises(ValueError):
+        t = tool.copy()
+        t[:3, 3] = np.linalg.inv(WC.world_from_base())[:3, :3] @ at + np.linalg.inv(WC.world_from_base())[:3, 3]
+        ur10_fast.ik_nearest(t, q)
+
+
+def test_first_unreachable_ur10e_uses_its_own_parameters():
+    wc = dataclasses.replace(WC, arm="ur10e", reach=1.2)
+    tool, q, aw = _start()
+    path = np.array([[0.0, 0.02 * k] for k in range(60)])
+    s, at, why = first_unreachable(wc, tool, q, aw, path, swing=0.0)
+    shoulder = np.array([0.0, -0.9, 1.0 + ur10.UR10E.d1])
+    dist = float(np.linalg.norm(at - shoulder))
+    assert dist > 1.2 and why == f"tool0 {dist:.2f} m from the shoulder (reach 1.2 m)"
