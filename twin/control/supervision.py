@@ -55,8 +55,9 @@ def moving(now: float, running, last, lag: float) -> bool:
 
 
 def out_of_range(theta: float, phi: float, theta_eq: float, sup: SupervisorConfig) -> bool:
-    """The estimated tilt `theta` more than tilt_margin off the equilibrium `theta_eq`, or |phi| above phi_max."""
-    return abs(theta - theta_eq) > sup.tilt_margin or abs(phi) > sup.phi_max
+    """The estimated tilt `theta` more than tilt_margin off the equilibrium `theta_eq`, or |phi| above phi_max; a
+    non-finite estimate is out of range too (nothing says the object stands), as at a reset (`reset_fell`)."""
+    return not (abs(theta - theta_eq) <= sup.tilt_margin and abs(phi) <= sup.phi_max)
 
 
 def reset_fell(z, theta_eq: float, sup: SupervisorConfig) -> bool:
