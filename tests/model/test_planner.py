@@ -354,3 +354,55 @@ def test_plan_to_goal_takes_points_with_a_height(planner):
                                 base_xy=(0.0, 0.1, 0.9), reach=2.0)
     np.testing.assert_array_equal(tall.plan.waypoints, flat.plan.waypoints)
     assert tall.goal.shape == (2,) and tall.miss == flat.miss
+
+
+class _MirroredKinematics:
+    """The object's mirror image (reflected in the plane of its rod and disk axis, seen from the other side): the
+    same leaf with its heading change and lean offset negated and the contact's v component flipped, so that its
+    contact sweeps the other way as phi goes from +rock to -rock."""
+
+    def __init__(self, kin):
+        self._kin = kin
+
+    def __getattr__(self, name):
+        return getattr(self._kin, name)
+
+    def heading_change(self, phi_a, phi_b, h, tol=None):
+        return -self._kin.heading_change(phi_a, phi_b, h, tol=tol)
+
+    def lean_offset_angle(self, phi, h):
+        return -self._kin.lean_offset_angle(phi, h)
+
+    def uv(self, phi, theta):
+        u, v = self._kin.uv(phi, theta)
+        return u, -v
+
+
+class _MirrorPlanner(GaitPlanner):
+    def kinematics(self, ab):
+        return _MirroredKinematics(super().kinematics(ab))
+
+
+@pytest.mark.parametrize("first_sense", [-1, 1])
+def test_a_leaf_turning_the_other_way_walks_the_same(planner, first_sense):
+    # a step's sense is the direction its contact sweeps: for an object whose leaf (from +rock to -rock) turns
+    # the other way, the planner starts each step on the other side (phi_start of the other sign) and the walk
+    # -- A' and the contacts -- is the same
+    spec = GaitSpec(ab=1.35, hee=1.26, rock=ROCK, steps=5, heading=0.4, turn_per_pair=0.1, first_sense=first_sense)
+    a, b = planner.plan(spec), _MirrorPlanner(GEOM).plan(spec)
+    np.testing.assert_allclose(b.waypoints, a.waypoints, atol=1e-13)
+    np.testing.assert_allclose(b.contact_trace(), a.contact_trace(), atol=1e-13)
+    assert [s.phi_start for s in b.steps] == [-s.phi_start for s in a.steps]
+    assert [s.sense for s in b.steps] == [s.sense for s in a.steps]
+    assert b.sweep == pytest.approx(a.sweep, abs=1e-14)
+
+
+def test_plan_to_goal_a_waypoint_exactly_on_the_reach_circle_is_inside(planner):
+    # the base 1 m ahead, beyond the goal: the start (waypoint 0) is the farthest waypoint, exactly on the circle
+    kw = dict(ab=1.35, hee=1.26, rock=ROCK, start=(0.0, 0.0), goal=(0.0, 0.25), base_xy=(0.0, 1.0))
+    on = planner.plan_to_goal(**kw, reach=1.0)
+    d = np.linalg.norm(on.plan.waypoints[:, :2] - np.array([0.0, 1.0]), axis=1)
+    assert d[0] == 1.0 and np.all(d[1:] < 1.0)
+    assert on.steps_fit == len(on.plan.steps) and on.fits
+    with pytest.raises(ValueError, match="^start "):  # a hair less reach: the start is outside
+        planner.plan_to_goal(**kw, reach=float(np.nextafter(1.0, 0.0)))
