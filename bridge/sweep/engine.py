@@ -9,7 +9,9 @@ the run itself in a fresh process with a wall-time limit, so a crashed or hung r
 `Engine.run_all(specs, ...)` submits runs, records every attempt and every final row in the ResultStore as
 they finish (in any order), resubmits failed and hung runs up to `retries` times (a worker lost under a task
 counts as a failed attempt too), and keeps a progress bar: runs done, failed, and the best speed so far among
-the good runs (no fall, amplitude held, all steps walked).
+the good runs (no fall, amplitude held, all steps walked). The bound is per session: a run still failed or hung
+after its `retries` is recorded with that status, and a resumed sweep (ResultStore.pending) gives it another
+`1 + retries` attempts, numbered on from the ones already recorded.
 """
 from __future__ import annotations
 
@@ -90,38 +92,44 @@ class Engine:
 
             bar = tqdm(total=total, initial=already, unit="run", desc=desc, file=sys.stderr, dynamic_ncols=True)
             bar.set_postfix_str(self._postfix(counts))
-        tries: dict[str, int] = {}
+        tries: dict[str, int] = {}  # attempts in this session
         specs_by_id = {s.run_id: s for s in run_specs}
-        run_of: dict[str, str] = {}  # task key -> run id
+        run_of: dict[str, tuple[str, int]] = {}  # task key -> (run id, attempt number over all sessions)
         live: list = []
 
         def submit(spec: RunSpec):
             tries[spec.run_id] = tries.get(spec.run_id, 0) + 1
+            number = store.tries.get(spec.run_id, 0) + 1
+            store.tries[spec.run_id] = number  # reserved: the attempt is recorded under it when it ends
             run_dir = str(store.folder / "runs" / spec.run_id) if keep_runs else None
             if run_dir is not None:
                 (store.folder / "runs").mkdir(exist_ok=True)
             fut = self.client.submit(run_isolated, spec.to_dict(), timeout, run_dir, pure=False,
-                                     key=f"run-{spec.run_id}-{tries[spec.run_id]}-{os.getpid()}-{id(store)}")
-            run_of[fut.key] = spec.run_id
+                                     key=f"run-{spec.run_id}-{number}-{os.getpid()}-{id(store)}")
+            run_of[fut.key] = (spec.run_id, number)
             live.append(fut)
             return fut
 
         pending = as_completed([submit(s) for s in run_specs])
         try:
             for fut in pending:
-                spec = specs_by_id[run_of[fut.key]]
+                rid, number = run_of[fut.key]
+                spec = specs_by_id[rid]
                 try:
                     row = fut.result()
                 except Exception as e:  # the task itself failed (a worker lost under it, a serialisation error)
                     row = {"status": "failed", "message": f"task failed: {type(e).__name__}: {e}"[:300]}
                 fut.release()
-                n = tries[spec.run_id]
-                store.attempt(spec, n, row)
-                if row.get("status") not in FINAL and n <= retries:
+                store.attempt(spec, number, row)
+                if row.get("status") not in FINAL and tries[rid] <= retries:
                     pending.add(submit(spec))
                     continue
-                final = store.record(spec, n, row)
-                counts["done"] += 1
+                before = store.rows.get(rid)
+                final = store.record(spec, number, row)
+                if before is None:
+                    counts["done"] += 1
+                elif before["status"] not in FINAL:
+                    counts["failed"] -= 1  # a failed run of an earlier session, retried: counted once
                 if final["status"] not in FINAL:
                     counts["failed"] += 1
                 if good(final) and not (final["speed_cm_s"] <= counts["best"]):
@@ -129,7 +137,7 @@ class Engine:
                 if on_row is not None:
                     on_row(final)
                 if bar is not None:
-                    bar.update(1)
+                    bar.update(1 if before is None else 0)
                     bar.set_postfix_str(self._postfix(counts))
         finally:
             if bar is not None:

@@ -33,7 +33,7 @@ from typing import Any
 import numpy as np
 
 from bridge.sweep.design import NEUTRAL_CASE, RunSpec, apply_params, check_case
-from bridge.sweep.store import ResultStore, good
+from bridge.sweep.store import FINAL, ResultStore, good
 
 #: the search space at the Table I row 1 geometry (AB fixed at the gait's 1.35 m): amplitude and apex height
 #: free, the move and the regulator's gains. Radians, metres, seconds.
@@ -295,7 +295,7 @@ class Optimiser:
         n_trials = max(1, cfg.budget // k)
         sampler = optuna.samplers.TPESampler(seed=cfg.seed + 1, n_startup_trials=max(2, min(8, n_trials // 3)))
         study = optuna.create_study(direction="maximize", sampler=sampler)
-        trials = self._trials_from_rows()
+        trials = self._retry_failed(self._trials_from_rows())
         for n in sorted(trials):
             t = trials[n]
             params = {name: t["params"][name] for name in self.names}
@@ -334,6 +334,23 @@ class Optimiser:
                 self.log(f"trial {n}: {value:.2f} cm/s robust, {bad} bad case(s) of {k}: "
                          + ", ".join(f"{p} = {v:.4g}" for p, v in t.params.items()))
         return trials
+
+    def _retry_failed(self, trials: dict[int, dict]) -> dict[int, dict]:
+        """A resumed study's trials whose cases failed or hung (after their retries, in an earlier session): those
+        cases run again (ResultStore numbers their attempts on), so a crash is not taken for the gait's result."""
+        cfg = self.cfg
+        redo = []
+        for n, t in sorted(trials.items()):
+            bad = {r["run_id"] for r in t["rows"] if r["status"] not in FINAL}
+            if bad:
+                redo += [s for s in self._specs(n, t["params"], cfg.steps, cfg.cases) if s.run_id in bad]
+        if not redo:
+            return trials
+        self.log(f"retrying {len(redo)} failed or hung twin run(s) of earlier sessions")
+        self.store.register(redo)
+        self.engine.run_all(self.store, redo, timeout=cfg.timeout, retries=cfg.retries, progress=self.progress,
+                            desc="retries")
+        return self._trials_from_rows()
 
     def _violation(self, params: dict, rows: list[dict]) -> float:
         rock = float(params.get("rock", self.cfg.gait.rock))

@@ -4,7 +4,12 @@
                         different sweep is refused
     OUT/results.csv     one row per finished run (ok, invalid, or failed / hung after its last retry):
                         parameters, perturbation case, speed, fell, amplitude held, steps, wall time, ...
-    OUT/attempts.jsonl  every attempt, also the failed and hung ones that were retried
+    OUT/attempts.jsonl  every attempt, also the failed and hung ones that were retried (numbered over all the
+                        sessions of the sweep)
+
+A run whose row is failed or hung is pending again when the sweep resumes (`pending`): it is retried, its
+attempts numbered on from those already in attempts.jsonl, and its new row replaces the old one (the table is
+rewritten whole then, to a temporary file moved over it, so it keeps one row per run).
     OUT/runs/RUN_ID/    the run folders, when the sweep keeps them (keep_runs)
 
 Rows are appended whole (one write each, flushed and synced), so a sweep killed at any moment leaves a table of
@@ -96,7 +101,10 @@ class ResultStore:
             tmp.write_text(json.dumps(body, indent=1, default=str))
             os.replace(tmp, man_path)
         self.rows: dict[str, dict] = {}
+        self._in_file: set[str] = set()  # run ids with a row in results.csv (superseding one rewrites the table)
         self._load()
+        self.tries: dict[str, int] = {}  # run id -> attempts recorded so far, over all sessions
+        self._load_attempts()
         new = not (self.folder / RESULTS).exists() or (self.folder / RESULTS).stat().st_size == 0
         self._fh = open(self.folder / RESULTS, "a", newline="")
         if new:
@@ -122,8 +130,24 @@ class ResultStore:
             if len(r) != len(header):
                 continue
             row = {k: parse_cell(v) for k, v in zip(header, r)}
+            self._in_file.add(row["run_id"])
             if not self.fixed or (row["run_id"] in self.specs and row["digest"] == self.specs[row["run_id"]].digest):
-                self.rows[row["run_id"]] = row
+                self.rows[row["run_id"]] = row  # a later row of the same run (a retry) supersedes an earlier one
+
+    def _load_attempts(self) -> None:
+        path = self.folder / ATTEMPTS
+        if not path.exists():
+            return
+        for line in path.read_text().splitlines():
+            try:
+                rec = json.loads(line)
+            except ValueError:  # a torn last line
+                continue
+            rid = rec.get("run_id")
+            spec = self.specs.get(rid)
+            if spec is not None and rec.get("digest", spec.digest) != spec.digest:
+                continue  # an attempt of another version of the run
+            self.tries[rid] = max(self.tries.get(rid, 0), int(rec.get("attempt", 0)))
 
     def register(self, run_specs: list[RunSpec]) -> None:
         """Runs made as the optimiser goes (fixed=False)."""
@@ -138,14 +162,21 @@ class ResultStore:
         os.fsync(self._fh.fileno())
 
     def pending(self) -> list[RunSpec]:
-        """The runs without a row (never run, or interrupted): what a resumed sweep does."""
-        return [s for rid, s in self.specs.items() if rid not in self.rows]
+        """What a resumed sweep does: the runs without a row (never run, or interrupted) and those whose row is
+        failed or hung (retried)."""
+        return [s for rid, s in self.specs.items() if rid not in self.rows or self.rows[rid]["status"] not in FINAL]
+
+    def failed(self) -> list[str]:
+        """Run ids whose row is failed or hung."""
+        return [rid for rid, r in self.rows.items() if r["status"] not in FINAL]
 
     def attempt(self, spec: RunSpec, number: int, row: dict) -> None:
-        rec = {"run_id": spec.run_id, "attempt": number, **{k: row.get(k) for k in ("status", "message", "wall_s",
-                                                                                      "worker")}}
+        rec = {"run_id": spec.run_id, "attempt": number, "digest": spec.digest,
+               **{k: row.get(k) for k in ("status", "message", "wall_s", "worker")}}
         self._attempts.write(json.dumps(rec, default=str) + "\n")
         self._attempts.flush()
+        os.fsync(self._attempts.fileno())
+        self.tries[spec.run_id] = max(self.tries.get(spec.run_id, 0), number)
 
     def record(self, spec: RunSpec, attempts: int, row: dict) -> dict:
         """The run's final row (appended to results.csv)."""
@@ -158,9 +189,32 @@ class ResultStore:
             full[f"case.{k}"] = spec.case_values.get(k)
         for k in METRICS:
             full[k] = row.get(k)
-        self._write_line([_cell(full.get(c)) for c in self.columns])
+        superseded = spec.run_id in self._in_file
         self.rows[spec.run_id] = {c: full.get(c) for c in self.columns}
+        if superseded:
+            self._rewrite()
+        else:
+            self._write_line([_cell(full.get(c)) for c in self.columns])
+            self._in_file.add(spec.run_id)
         return self.rows[spec.run_id]
+
+    def _rewrite(self) -> None:
+        """results.csv from `rows` (one row per run), atomically: a temporary file moved over it."""
+        buf = io.StringIO()
+        w = csv.writer(buf)
+        w.writerow(self.columns)
+        for r in self.rows.values():
+            w.writerow([_cell(r.get(c)) for c in self.columns])
+        path = self.folder / RESULTS
+        tmp = path.with_name(RESULTS + ".tmp")
+        with open(tmp, "w", newline="") as fh:
+            fh.write(buf.getvalue())
+            fh.flush()
+            os.fsync(fh.fileno())
+        self._fh.close()
+        os.replace(tmp, path)
+        self._fh = open(path, "a", newline="")
+        self._in_file = set(self.rows)
 
     def close(self) -> None:
         for fh in (self._fh, self._attempts):

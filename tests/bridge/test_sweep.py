@@ -89,6 +89,32 @@ def test_store_resumes_with_the_runs_it_has_no_row_for(tmp_path):
     assert rows[0]["param.rock"] == 0.2 and rows[0]["fell"] is False and good(rows[0])
 
 
+def test_store_retries_a_failed_run_on_resume_numbering_its_attempts_on(tmp_path):
+    cfg = _cfg()
+    runs = specs(cfg)
+    out = tmp_path / "sw"
+    hung = {"status": "hung", "message": "no result within 1 s of wall time (killed)"}
+    with ResultStore(out, {"kind": "sweep"}, runs, list(cfg.parameters)) as st:
+        st.record(runs[0], 1, _row(runs[0]))
+        for n in (1, 2):
+            st.attempt(runs[1], n, hung)
+        st.record(runs[1], 2, hung)
+        st.attempt(runs[2], 1, {"status": "failed", "message": "exit code 1"})  # killed before its retry
+    with ResultStore(out, {"kind": "sweep"}, runs, list(cfg.parameters)) as st:
+        todo = [s.run_id for s in st.pending()]
+        assert runs[1].run_id in todo and runs[2].run_id in todo and runs[0].run_id not in todo
+        assert st.failed() == [runs[1].run_id]
+        assert st.tries == {runs[1].run_id: 2, runs[2].run_id: 1}
+        st.attempt(runs[1], 3, _row(runs[1]))
+        st.record(runs[1], 3, _row(runs[1]))  # the retry walked: its row replaces the hung one
+    rows = read_results(out)
+    assert [r["run_id"] for r in rows] == [runs[0].run_id, runs[1].run_id]  # still one row per run
+    assert rows[1]["status"] == "ok" and rows[1]["attempts"] == 3
+    with ResultStore(out, {"kind": "sweep"}, runs, list(cfg.parameters)) as st:
+        assert runs[1].run_id not in [s.run_id for s in st.pending()] and st.failed() == []
+        assert st.tries[runs[1].run_id] == 3
+
+
 def test_store_drops_a_torn_last_line_and_refuses_another_sweep(tmp_path):
     cfg = _cfg()
     runs = specs(cfg)

@@ -1,6 +1,6 @@
 """The sweep on a real Dask cluster (an embedded LocalCluster of two single-threaded worker processes, each
 run in its own process with its own PyBullet client): every run of a small grid recorded once, a hung run
-recorded and retried, and `rockwalk sweep` killed half way and restarted doing only the remaining runs.
+recorded and retried (and retried again when the sweep resumes), and `rockwalk sweep` killed half way and restarted doing only the remaining runs.
 
 The runs are tiny (2 steps of the default gait, ~5-10 s each) so the file stays within a minute or two.
 """
@@ -77,6 +77,20 @@ def test_a_hung_run_is_killed_recorded_and_retried(engine, tmp_path):
     assert all(r["status"] == "hung" and r["attempts"] == 2 for r in rows)
     attempts = [json.loads(ln) for ln in (tmp_path / "sw" / ATTEMPTS).read_text().splitlines()]
     assert Counter(a["run_id"] for a in attempts) == {s.run_id: 2 for s in runs}
+    # resumed (with time enough): the hung runs are pending again, retried, and their rows replaced
+    with ResultStore(tmp_path / "sw", {"kind": "sweep"}, runs, list(cfg.parameters)) as store:
+        todo = store.pending()
+        assert sorted(s.run_id for s in todo) == sorted(s.run_id for s in runs)
+        counts = engine.run_all(store, todo, timeout=300.0, retries=cfg.retries, progress=False)
+    assert counts["done"] == 2 and counts["failed"] == 0
+    rows = read_results(tmp_path / "sw")
+    assert Counter(r["run_id"] for r in rows) == Counter(s.run_id for s in runs)  # one row each, not two
+    assert all(r["status"] == "ok" and r["attempts"] == 3 and r["steps"] == 2 for r in rows), rows
+    attempts = [json.loads(ln) for ln in (tmp_path / "sw" / ATTEMPTS).read_text().splitlines()]
+    for s in runs:
+        mine = [a for a in attempts if a["run_id"] == s.run_id]
+        assert [a["attempt"] for a in mine] == [1, 2, 3]
+        assert [a["status"] for a in mine] == ["hung", "hung", "ok"]
 
 
 def _sweep(grid: Path, out: Path, workers: int) -> subprocess.Popen:
