@@ -12,6 +12,7 @@ A sweep file (TOML; SI units and radians, like every configuration file of the p
     timeout = 900.0         # s of wall time before a run counts as hung (killed, then retried)
     retries = 2             # further attempts of a failed or hung run
     amplitude_tolerance = 0.017453292519943295   # rad: "held" = |mean - commanded| and sd both within it
+    start_xy = [-0.8, -0.15]  # optional: A' at the start (world, m; default: the dry run's, `rockwalk sim`'s)
 
     [parameters]            # dotted names: gait fields (rock, hee, move.timing, regulator.deadbeat, ...),
     rock = [0.2443, 0.30]   # "scene.<field>" for the nominal scene (SceneConfig), "rate" (125 / 500)
@@ -52,7 +53,7 @@ NEUTRAL_CASE = {"seed": 0, "damping_scale": 1.0, "ab_offset": 0.0, "mass_scale":
                 "com_shift": 0.0, "imu_read_jitter": 0.0, "imu_latency": 0.0}
 DESIGNS = ("grid", "random")
 SWEEP_KEYS = {"gait", "design", "samples", "seed", "steps", "predict", "timeout", "retries", "amplitude_tolerance",
-              "keep_runs"}
+              "keep_runs", "start_xy"}
 
 
 @dataclass(frozen=True)
@@ -70,6 +71,7 @@ class SweepConfig:
     retries: int = 2
     amplitude_tolerance: float = math.radians(1.0)
     keep_runs: bool = False
+    start_xy: tuple[float, float] | None = None
     raw: dict = field(default_factory=dict)  # the file's tables, as read (kept in the output folder)
 
 
@@ -87,10 +89,13 @@ class RunSpec:
     rate: int = 125
     predict: bool = False
     amplitude_tolerance: float = math.radians(1.0)
+    start_xy: list | None = None  # A' at the start (world, m); None: the dry run's default
 
     @property
     def digest(self) -> str:
         body = {k: v for k, v in dataclasses.asdict(self).items() if k not in ("run_id", "point", "case")}
+        if body.get("start_xy") is None:
+            body.pop("start_xy")  # (the digests of runs made before the field existed stay the same)
         return hashlib.sha1(json.dumps(body, sort_keys=True, default=str).encode()).hexdigest()[:12]
 
     def to_dict(self) -> dict:
@@ -239,7 +244,8 @@ def specs(cfg: SweepConfig) -> list[RunSpec]:
         for j, c in enumerate(cs):
             out.append(RunSpec(run_id=f"p{i:04d}-c{j:02d}", point=i, case=j, params=dict(pt), case_values=dict(c),
                                gait=gd, scene=scene, rate=rate, predict=cfg.predict,
-                               amplitude_tolerance=cfg.amplitude_tolerance))
+                               amplitude_tolerance=cfg.amplitude_tolerance,
+                               start_xy=list(cfg.start_xy) if cfg.start_xy is not None else None))
     return out
 
 
@@ -294,10 +300,18 @@ def sweep_from_dict(raw: dict, *, where: str = "sweep", base_dir: Path | None = 
     timeout = float(_num(s, "timeout", 900.0, 1.0, 86400.0, where))
     retries = _num(s, "retries", 2, 0, 20, where, True)
     tol = float(_num(s, "amplitude_tolerance", math.radians(1.0), 0.0, 1.0, where))
+    start_xy = s.get("start_xy")
+    if start_xy is not None:
+        if not (isinstance(start_xy, list) and len(start_xy) == 2 and all(
+                isinstance(x, (int, float)) and not isinstance(x, bool) and math.isfinite(x) and abs(x) <= 10.0
+                for x in start_xy)):
+            raise ValueError(f"{where}: [sweep] start_xy must be two numbers (m, within 10 m), got {start_xy!r}")
+        start_xy = (float(start_xy[0]), float(start_xy[1]))
     params = dict(raw.get("parameters", {}))
     cfg = SweepConfig(base_gait=base, gait_source=gait_src, design=design, parameters=params, samples=samples,
                       seed=seed, perturbations=dict(raw.get("perturbations", {})), steps=steps, predict=predict,
-                      timeout=timeout, retries=retries, amplitude_tolerance=tol, keep_runs=keep, raw=raw)
+                      timeout=timeout, retries=retries, amplitude_tolerance=tol, keep_runs=keep, start_xy=start_xy,
+                      raw=raw)
     try:
         specs(cfg)  # every point and case valid before anything runs
     except ValueError as e:

@@ -67,7 +67,8 @@ def dry_run_config(spec: RunSpec, folder: str | Path | None = None):
                                              "com_shift") if k in c})
     world = None if pert.neutral else world_scene(dataclasses.replace(scene, ab=gait.ab), gait.ab, pert, folder)
     return DryRunConfig(gait=gait, rate=spec.rate, scene=scene, imu=imu, seed=int(c.get("seed", 0)),
-                        predict=spec.predict, world_scene=world)
+                        predict=spec.predict, world_scene=world,
+                        start_xy=tuple(spec.start_xy) if spec.start_xy is not None else None)
 
 
 def execute(spec: RunSpec, run_dir: str | Path | None = None) -> dict:

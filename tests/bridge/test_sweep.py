@@ -4,6 +4,8 @@ The engine on a real Dask cluster: tests/bridge/test_sweep_engine.py."""
 from __future__ import annotations
 
 import dataclasses
+import hashlib
+import json
 import math
 
 import numpy as np
@@ -52,6 +54,19 @@ def test_digest_follows_what_the_run_runs_with():
     runs = specs(_cfg())
     other = specs(_cfg(sweep={"gait": "default", "steps": 4}))
     assert all(a.run_id == b.run_id and a.digest != b.digest for a, b in zip(runs, other))
+    moved = specs(_cfg(sweep={"gait": "default", "steps": 2, "start_xy": [-0.8, -0.15]}))
+    assert all(a.digest != b.digest and b.start_xy == [-0.8, -0.15] for a, b in zip(runs, moved))
+    # the digest of a run without a start is what it was before the field existed (old folders still resume)
+    body = {k: v for k, v in dataclasses.asdict(runs[0]).items() if k not in ("run_id", "point", "case", "start_xy")}
+    assert runs[0].digest == hashlib.sha1(json.dumps(body, sort_keys=True, default=str).encode()).hexdigest()[:12]
+
+
+def test_start_xy_reaches_the_dry_run():
+    from bridge.sweep.worker import dry_run_config
+
+    run = specs(_cfg(sweep={"gait": "default", "steps": 2, "start_xy": [-0.8, -0.15]}))[0]
+    assert dry_run_config(run).start_xy == (-0.8, -0.15)
+    assert dry_run_config(specs(_cfg())[0]).start_xy is None
 
 
 @pytest.mark.parametrize("raw, words", [
@@ -63,6 +78,8 @@ def test_digest_follows_what_the_run_runs_with():
     ({"perturbations": {"damping_scale": [-1.0]}}, "damping_scale"),
     ({"sweep": {"timeout": 0.0}}, "timeout"),
     ({"sweep": {"design": "latin"}}, "design"),
+    ({"sweep": {"start_xy": [0.1]}}, "start_xy"),
+    ({"sweep": {"start_xy": ["a", 0.0]}}, "start_xy"),
     ({"table": {}}, "unknown table"),
 ])
 def test_bad_sweep_files_are_refused_naming_the_key(raw, words):
