@@ -4,6 +4,8 @@ The engine on a real Dask cluster: tests/bridge/test_sweep_engine.py."""
 from __future__ import annotations
 
 import dataclasses
+import hashlib
+import json
 import math
 
 import numpy as np
@@ -52,6 +54,19 @@ def test_digest_follows_what_the_run_runs_with():
     runs = specs(_cfg())
     other = specs(_cfg(sweep={"gait": "default", "steps": 4}))
     assert all(a.run_id == b.run_id and a.digest != b.digest for a, b in zip(runs, other))
+    moved = specs(_cfg(sweep={"gait": "default", "steps": 2, "start_xy": [-0.8, -0.15]}))
+    assert all(a.digest != b.digest and b.start_xy == [-0.8, -0.15] for a, b in zip(runs, moved))
+    # the digest of a run without a start is what it was before the field existed (old folders still resume)
+    body = {k: v for k, v in dataclasses.asdict(runs[0]).items() if k not in ("run_id", "point", "case", "start_xy")}
+    assert runs[0].digest == hashlib.sha1(json.dumps(body, sort_keys=True, default=str).encode()).hexdigest()[:12]
+
+
+def test_start_xy_reaches_the_dry_run():
+    from bridge.sweep.worker import dry_run_config
+
+    run = specs(_cfg(sweep={"gait": "default", "steps": 2, "start_xy": [-0.8, -0.15]}))[0]
+    assert dry_run_config(run).start_xy == (-0.8, -0.15)
+    assert dry_run_config(specs(_cfg())[0]).start_xy is None
 
 
 @pytest.mark.parametrize("raw, words", [
@@ -63,6 +78,8 @@ def test_digest_follows_what_the_run_runs_with():
     ({"perturbations": {"damping_scale": [-1.0]}}, "damping_scale"),
     ({"sweep": {"timeout": 0.0}}, "timeout"),
     ({"sweep": {"design": "latin"}}, "design"),
+    ({"sweep": {"start_xy": [0.1]}}, "start_xy"),
+    ({"sweep": {"start_xy": ["a", 0.0]}}, "start_xy"),
     ({"table": {}}, "unknown table"),
 ])
 def test_bad_sweep_files_are_refused_naming_the_key(raw, words):
@@ -87,6 +104,32 @@ def test_store_resumes_with_the_runs_it_has_no_row_for(tmp_path):
     rows = read_results(out)
     assert [r["run_id"] for r in rows] == [s.run_id for s in runs[:5]]
     assert rows[0]["param.rock"] == 0.2 and rows[0]["fell"] is False and good(rows[0])
+
+
+def test_store_retries_a_failed_run_on_resume_numbering_its_attempts_on(tmp_path):
+    cfg = _cfg()
+    runs = specs(cfg)
+    out = tmp_path / "sw"
+    hung = {"status": "hung", "message": "no result within 1 s of wall time (killed)"}
+    with ResultStore(out, {"kind": "sweep"}, runs, list(cfg.parameters)) as st:
+        st.record(runs[0], 1, _row(runs[0]))
+        for n in (1, 2):
+            st.attempt(runs[1], n, hung)
+        st.record(runs[1], 2, hung)
+        st.attempt(runs[2], 1, {"status": "failed", "message": "exit code 1"})  # killed before its retry
+    with ResultStore(out, {"kind": "sweep"}, runs, list(cfg.parameters)) as st:
+        todo = [s.run_id for s in st.pending()]
+        assert runs[1].run_id in todo and runs[2].run_id in todo and runs[0].run_id not in todo
+        assert st.failed() == [runs[1].run_id]
+        assert st.tries == {runs[1].run_id: 2, runs[2].run_id: 1}
+        st.attempt(runs[1], 3, _row(runs[1]))
+        st.record(runs[1], 3, _row(runs[1]))  # the retry walked: its row replaces the hung one
+    rows = read_results(out)
+    assert [r["run_id"] for r in rows] == [runs[0].run_id, runs[1].run_id]  # still one row per run
+    assert rows[1]["status"] == "ok" and rows[1]["attempts"] == 3
+    with ResultStore(out, {"kind": "sweep"}, runs, list(cfg.parameters)) as st:
+        assert runs[1].run_id not in [s.run_id for s in st.pending()] and st.failed() == []
+        assert st.tries[runs[1].run_id] == 3
 
 
 def test_store_drops_a_torn_last_line_and_refuses_another_sweep(tmp_path):
