@@ -64,6 +64,13 @@ def braking_target(q: Sequence[float], qd: Sequence[float], decel: float) -> np.
     return q + np.sign(qd) * qd * qd / (2.0 * decel)
 
 
+def _floats(v) -> tuple[float, ...]:
+    """A joint vector as a tuple of plain floats (tolist() for a float array: the same numbers, faster)."""
+    if isinstance(v, np.ndarray) and v.dtype == np.float64:
+        return tuple(v.tolist())
+    return tuple(float(x) for x in v)
+
+
 class PyBulletRobot(StreamingRobot):
     """Robot interface on a simulated arm. See the module docstring.
 
@@ -131,7 +138,8 @@ class PyBulletRobot(StreamingRobot):
     # ---- state ------------------------------------------------------------------------------------------
     def state(self) -> RobotState:
         """The current state, without stepping and without raising."""
-        q = self.arm.joint_positions()
+        joint_state = getattr(self.arm, "joint_state", None)  # both from one query where the arm has it
+        q, qd = joint_state() if joint_state is not None else (self.arm.joint_positions(), None)
         kin = self.kinematics
         if hasattr(kin, "tcp_pose"):  # the default (twin.model.ur10_fast): plain floats
             pose = kin.tcp_pose(q)
@@ -142,8 +150,8 @@ class PyBulletRobot(StreamingRobot):
         return RobotState(
             timestamp=float(self.arm.time),
             q=tuple(q),
-            qd=tuple(self.arm.joint_velocities()),
-            target_q=tuple(float(v) for v in self.servo.q),
+            qd=tuple(qd if qd is not None else self.arm.joint_velocities()),
+            target_q=_floats(self.servo.q),
             tcp_pose=tuple(pose),
             robot_mode=RobotMode.RUNNING,
             safety_mode=SafetyMode.PROTECTIVE_STOP if self._protective_stop else SafetyMode.NORMAL,
@@ -172,7 +180,7 @@ class PyBulletRobot(StreamingRobot):
             if self.servo.at_rest:
                 self._mode = "hold"
         try:
-            self.arm.set_joint_targets(tuple(float(v) for v in self.servo.q), self._arm_caps)
+            self.arm.set_joint_targets(_floats(self.servo.q), self._arm_caps)
         except ValueError:  # a setpoint beyond a joint limit: the robot would protective-stop (as the emulator)
             self._hold_actual()
             self._protective_stop = True
@@ -234,7 +242,7 @@ class PyBulletRobot(StreamingRobot):
 
     def _hold_actual(self) -> None:
         self.servo.reset(self.arm.joint_positions())
-        self.arm.set_joint_targets(tuple(float(v) for v in self.servo.q), self._arm_caps)
+        self.arm.set_joint_targets(_floats(self.servo.q), self._arm_caps)
         self._mode = "hold"
         self._command = None
         self._servoing = False

@@ -212,6 +212,18 @@ class SafetyFilter:
         self.rejected = 0
         self.scaled = 0
         self.watchdog = HostWatchdog(self.config.watchdog_timeout)
+        self._bounds_key: tuple | None = None  # (config, period) the cached bounds were computed for
+        self._bounds: tuple | None = None  # (q_low, q_high, max_step) as arrays
+
+    def _limits(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(q_low, q_high, max_step) of the current config and period, computed once for them (every command
+        checks them: the config's properties build new arrays at each call)."""
+        key = self._bounds_key
+        if key is None or key[0] is not self.config or key[1] != self.period:
+            c = self.config
+            self._bounds = (c.q_low, c.q_high, c.speed_caps * self.period)
+            self._bounds_key = (c, self.period)
+        return self._bounds
 
     @property
     def fk(self) -> Callable:
@@ -253,7 +265,7 @@ class SafetyFilter:
         return qa
 
     def _check_limits(self, qa: np.ndarray) -> None:
-        lo, hi = self.config.q_low, self.config.q_high
+        lo, hi, _ = self._limits()
         bad = np.nonzero((qa < lo) | (qa > hi))[0]
         if bad.size:
             j = int(bad[0])
@@ -263,6 +275,8 @@ class SafetyFilter:
             )
 
     def _tcp(self, qa: np.ndarray) -> np.ndarray:
+        if self._fk is None or self._fk is ur10_fast.fk:  # the position only: the same numbers as fk's
+            return np.array(ur10_fast.fk_rows(qa)[1])
         t = np.asarray(self.fk(qa), dtype=float)
         return t[:3, 3]
 
@@ -292,7 +306,7 @@ class SafetyFilter:
             self._reject(f"jump: no finite reference position (the robot's target_q and q are not 6 finite "
                          f"numbers: q = {np.ravel(ref).tolist()})")
         step = qa - ref
-        lim = self.max_step
+        lim = self._limits()[2]
         ratio = float(np.max(np.abs(step) / lim))
         if ratio > 1.0 + 1e-9:
             if self.config.jump_policy == "scale":

@@ -154,6 +154,12 @@ def _v_stop(d: np.ndarray, accel: float, dt: float) -> np.ndarray:
     return d / (dt * (m + 1.0)) + 0.5 * accel * dt * m
 
 
+def _v_stop_float(d: float, accel: float, dt: float) -> float:
+    """_v_stop for one joint, in plain floats (the same operations in the same order)."""
+    m = float(math.floor(0.5 * (math.sqrt(1.0 + 8.0 * d / (accel * dt * dt)) - 1.0)))
+    return d / (dt * (m + 1.0)) + 0.5 * accel * dt * m
+
+
 class ServoJ:
     """The servoj setpoint generator of every joint (state: setpoint q, speed qd, acceleration qdd).
 
@@ -234,14 +240,20 @@ class ServoJ:
         T = self._dt(dt)
         A = float(self.config.accel_max)
         kp, kd = self._coefficients(T)
-        e = tgt - self.q
-        a = np.clip(kp * e - kd * self.qd, -A, A)
-        v = np.clip(self.qd + a * T, -self._caps, self._caps)
-        # no overshoot under saturation: the speed towards the target stays within what can brake to rest at it
-        v = np.where(e >= -_AT_TARGET, np.minimum(v, _v_stop(np.maximum(e, 0.0), A, T)), v)
-        v = np.where(e <= _AT_TARGET, np.maximum(v, -_v_stop(np.maximum(-e, 0.0), A, T)), v)
-        v = np.clip(v, self.qd - A * T, self.qd + A * T)  # the acceleration cap holds in every case
-        self._advance(v, T)
+        # joint by joint in plain floats (numpy is slow on 6-vectors): the same IEEE operations, in the same order,
+        # as the array form (e = target - q; a = clip(kp e - kd qd, -A, A); v = clip(qd + a T, -cap, cap); the
+        # braking bounds of _v_stop; v within qd -+ A T), so the same numbers
+        out = []
+        for e, qd, cap in zip((tgt - self.q).tolist(), np.asarray(self.qd, dtype=float).tolist(), self._caps.tolist()):
+            a = min(max(kp * e - kd * qd, -A), A)
+            v = min(max(qd + a * T, -cap), cap)
+            # no overshoot under saturation: the speed towards the target stays within what can brake to rest at it
+            if e >= -_AT_TARGET:
+                v = min(v, _v_stop_float(max(e, 0.0), A, T))
+            if e <= _AT_TARGET:
+                v = max(v, -_v_stop_float(max(-e, 0.0), A, T))
+            out.append(min(max(v, qd - A * T), qd + A * T))  # the acceleration cap holds in every case
+        self._advance(np.array(out), T)
         return self.q.copy()
 
     def brake(self, decel: float, dt: float | None = None) -> np.ndarray:

@@ -155,6 +155,7 @@ class Ur10Arm:
             )
         self._target = np.zeros(6)
         self._qd_cap = self.qd_max.copy()
+        self._cap_memo: tuple | None = None  # (qd_max tuple given, self.qd_max then, the cap computed from them)
         self.reset_joints(q0)
 
     # ---- construction helpers ------------------------------------------------------------------------------
@@ -197,8 +198,9 @@ class Ur10Arm:
 
     def _check_q(self, q, where: str) -> np.ndarray:
         q = _check_finite_vec(q, 6, where)
+        lo, hi, ql = self.q_min.tolist(), self.q_max.tolist(), q.tolist()  # plain floats: the same comparisons
         for i, name in enumerate(JOINT_NAMES):
-            if not (self.q_min[i] - 1e-9 <= q[i] <= self.q_max[i] + 1e-9):
+            if not (lo[i] - 1e-9 <= ql[i] <= hi[i] + 1e-9):
                 raise ValueError(
                     f"{where}[{i}] ({name}) = {q[i]:.6g} rad is outside its limits "
                     f"[{self.q_min[i]:.6g}, {self.q_max[i]:.6g}] rad"
@@ -207,19 +209,11 @@ class Ur10Arm:
 
     def _apply_motors(self) -> None:
         # setJointMotorControlArray has no maxVelocity argument: set each joint (6 calls)
+        target, effort, cap = self._target.tolist(), self.effort_max.tolist(), self._qd_cap.tolist()
+        body, mode, kp, client, set_motor = self.body, p.POSITION_CONTROL, self._kp, self._client, p.setJointMotorControl2
         for k, j in enumerate(self.joint_indices):
-            p.setJointMotorControl2(
-                self.body,
-                j,
-                p.POSITION_CONTROL,
-                targetPosition=float(self._target[k]),
-                targetVelocity=0.0,
-                force=float(self.effort_max[k]),
-                positionGain=self._kp,
-                velocityGain=1.0,
-                maxVelocity=float(self._qd_cap[k]),
-                physicsClientId=self._client,
-            )
+            set_motor(body, j, mode, targetPosition=target[k], targetVelocity=0.0, force=effort[k], positionGain=kp,
+                      velocityGain=1.0, maxVelocity=cap[k], physicsClientId=client)
 
     def set_joint_targets(self, q: Sequence[float], qd_max: Sequence[float] | None = None) -> None:
         """Set the servo target (rad) and optionally a per-joint speed cap (rad/s, clipped to the URDF limits).
@@ -229,11 +223,15 @@ class Ur10Arm:
         target = self._check_q(q, "q")
         if qd_max is None:
             cap = self.qd_max.copy()
+        elif self._cap_memo is not None and qd_max is self._cap_memo[0] and self.qd_max is self._cap_memo[1]:
+            cap = self._cap_memo[2]  # the same caps (an immutable tuple) as last time: checked and clipped then
         else:
             cap = _check_finite_vec(qd_max, 6, "qd_max")
             if np.any(cap <= 0):
                 raise ValueError(f"qd_max must be positive rad/s, got {list(cap)}")
             cap = np.minimum(cap, self.qd_max)
+            # a backend passes the same tuple every period (PyBulletRobot's servo caps): remember it
+            self._cap_memo = (qd_max, self.qd_max, cap) if type(qd_max) is tuple else None
         self._target = target
         self._qd_cap = cap
         self._apply_motors()
@@ -253,6 +251,11 @@ class Ur10Arm:
     def joint_velocities(self) -> tuple[float, ...]:
         states = p.getJointStates(self.body, list(self.joint_indices), physicsClientId=self._client)
         return tuple(float(s[1]) for s in states)
+
+    def joint_state(self) -> tuple[tuple[float, ...], tuple[float, ...]]:
+        """(joint_positions(), joint_velocities()) from one query."""
+        states = p.getJointStates(self.body, list(self.joint_indices), physicsClientId=self._client)
+        return tuple(float(s[0]) for s in states), tuple(float(s[1]) for s in states)
 
     def joint_torques(self) -> tuple[float, ...]:
         """Motor torques applied during the last step (N m)."""
