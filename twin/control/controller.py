@@ -301,7 +301,13 @@ class RockWalkController:
             except ValueError:
                 psi_m = None
         if psi_m is not None:
-            self.psi = psi_m
+            # the fused orientation's split of the turn about the rod into psi and phi is poor at this tilt (an
+            # error e of its 'up' moves psi by e / sin(theta), phi by about -e / tan(theta)) while their sum is
+            # good (e tan(theta / 2)); the estimate's phi is good: psi = (psi + phi)_fused - phi_estimated.
+            # Measured at row 1: the heading at the zeros 1.3 deg off (alternating with the side) -> 0.1 deg
+            z = self.estimator.last_z
+            fused_phi = float(z[1]) if z is not None else math.nan
+            self.psi = psi_m + (fused_phi - est.phi if math.isfinite(fused_phi) and math.isfinite(est.phi) else 0.0)
         elif self._psi_t is not None and not est.reset:
             self.psi += est.psi_dot * (t_state - self._psi_t)
         self._psi_t = t_state

@@ -81,6 +81,7 @@ class PredictedStep:
     turn: float  # rad, turn added to it
     apex: np.ndarray  # (3,) apex held during the step
     contact: np.ndarray  # (3,) contact at the zero
+    centre: np.ndarray | None = None  # (3,) the disk centre at the zero
 
 
 @dataclass(frozen=True)
@@ -93,6 +94,7 @@ class PredictedGait:
     phi: np.ndarray  # rad
     apex_trace: np.ndarray  # (n, 3)
     stopped_because: str
+    centre0: np.ndarray | None = None  # (3,) the disk centre at the release
 
     @property
     def waypoints(self) -> np.ndarray:
@@ -101,6 +103,17 @@ class PredictedGait:
 
     @property
     def displacement(self) -> float:
+        """The disk centre's horizontal displacement from the release to the last step zero, m: what a dry run's
+        `displacement_m` measures (twin.runs.summary), so the two compare the same thing. (The apex foot's,
+        first waypoint to last, differs from it when the object's tilt changes during the walk: in the model it
+        does not, and the two agree to a millimetre.)"""
+        if len(self.steps) < 2 or self.centre0 is None or self.steps[-1].centre is None:
+            return self.apex_displacement
+        return float(np.linalg.norm(self.steps[-1].centre[:2] - self.centre0[:2]))
+
+    @property
+    def apex_displacement(self) -> float:
+        """The apex foot's horizontal displacement, first waypoint to last, m."""
         w = self.waypoints
         return float(np.linalg.norm(w[-1, :2] - w[0, :2])) if len(w) > 1 else 0.0
 
@@ -245,6 +258,7 @@ def predict(gait: GaitConfig, *, preset: ObjectPreset | str | None = None, dampi
     psi0 = kin.psi_for_lean(phi0, h, gait.heading)
     t = 0.0
     y = np.array([psi0, phi0, 0.0])
+    centre0 = kin.configuration(apex, psi0, phi0).disk_centre
     traces_t, traces_phi, traces_apex = [], [], []
 
     def record(seg: _Swing, t_a: float, t_b: float, apex_fn):
@@ -291,7 +305,8 @@ def predict(gait: GaitConfig, *, preset: ObjectPreset | str | None = None, dampi
                 last = True
                 stopped = "goal"
         steps.append(PredictedStep(index=k, t_zero=tz, amplitude=amp, arrival=arrival, delta=0.0 if last else delta,
-                                   turn=0.0 if last else turn, apex=apex.copy(), contact=conf.contact))
+                                   turn=0.0 if last else turn, apex=apex.copy(), contact=conf.contact,
+                                   centre=conf.disk_centre))
         record(swing, t, tz, held)
         if last:
             break
@@ -315,7 +330,8 @@ def predict(gait: GaitConfig, *, preset: ObjectPreset | str | None = None, dampi
             break
     cat = (lambda xs, shape: np.concatenate(xs) if xs else np.zeros(shape))
     return PredictedGait(gait=gait, damping=damping, steps=tuple(steps), step_map=smap, t=cat(traces_t, (0,)),
-                         phi=cat(traces_phi, (0,)), apex_trace=cat(traces_apex, (0, 3)), stopped_because=stopped)
+                         phi=cat(traces_phi, (0,)), apex_trace=cat(traces_apex, (0, 3)), stopped_because=stopped,
+                         centre0=centre0)
 
 
 __all__ = ["PredictedGait", "PredictedStep", "fit_step_map", "model_for", "predict"]
