@@ -4,8 +4,6 @@ within 10 % with the replayed displacement error at least halved, the IMU's extr
 parameter each (the three together on 12-step runs: README, Sim against real)."""
 from __future__ import annotations
 
-import pytest
-
 from bridge.dry_run import DryRunConfig, run_dry
 from conftest import DAMPING_REAL
 from twin.experiments.calibrate import CalibrateConfig, calibrate
@@ -28,9 +26,6 @@ def test_calibrate_recovers_the_damper(damped_run):
     assert res.world.losses.damping == d["value"]
 
 
-@pytest.mark.xfail(strict=True, reason="not met since the estimator adapts its stiffness and damping online (main "
-                   "9d5e732): 20 ms injected fits as 27.9 ms (shift) / 27.5 ms (re-simulated) on this 4-step walk, "
-                   "34.5 ms on 8 steps; 18.7 ms before (measured)")
 def test_calibrate_recovers_the_imu_latency(tmp_path):
     world = WorldConfig(name="slow IMU").with_(**{"imu.latency_extra": LATENCY})
     run = tmp_path / "real"
@@ -40,8 +35,8 @@ def test_calibrate_recovers_the_imu_latency(tmp_path):
     lat = res.params["latency"]
     assert abs(lat["value"] - LATENCY) < 0.003, lat
     assert 0 < lat["sd"] < 0.005
-    # the run's estimate lags its replay's by about the latency before (the whole-walk correlation of the estimates,
-    # not a pure shift through the estimator: -25 ms for 20 ms, measured), by most of it less after (-5 ms)
+    # the run's estimate lags its replay's by about the latency before (compare's whole-walk correlation of the
+    # estimates: -19.6 ms for 20 ms, measured), by most of it less after (0.6 ms)
     before, after = res.error_before["est"]["lag_ms"], res.error_after["est"]["lag_ms"]
     assert before < -15.0 and abs(after) < 0.3 * abs(before), (before, after)
     assert res.world.imu.latency_extra == lat["value"] and res.evals <= 4

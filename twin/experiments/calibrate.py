@@ -87,9 +87,10 @@ class CalibrateConfig:
     xatol: float = 0.05  # the search stops when the simplex is this small (scale units) ...
     diff_step: float = 0.5  # the uncertainty's finite-difference step, in units of each parameter's scale
     #: True: the latency fitted as a shift of the replay's estimate (no replay per value); False: re-simulated in
-    #: the replay's IMU like the mechanics (1 ms resolution: the physics step). Since the estimator adapts its
-    #: model online (main at 9d5e732) both come out biased on short walks: 27.9 / 27.5 ms for 20 ms injected on
-    #: a 4-step walk, 34.5 ms (shift) on 8 steps, measured (before it: 18.7 ms)
+    #: the replay's IMU like the mechanics (1 ms resolution: the physics step). 20 ms injected on a 4-step walk
+    #: fits 20.2 +- 0.2 ms (shift). (It fitted 27.9 / 27.5 ms, 34.5 ms on 8 steps, while the replay kept its
+    #: estimator in the apex-moving mode from the first relocation on -- what the controller did before main's
+    #: 6b6120c -- so that it never learnt its stiffness and damping as the run's did: twin.experiments.replay)
     latency_as_shift: bool = True
 
     def __post_init__(self):

@@ -19,8 +19,10 @@ same (t, phase, step, moving, apex_cmd_*: copied; q, target_q and tcp: the twin'
     true_*      the twin's object (as a dry run's truth columns),
     est_*       the run's own estimator (its model: the run's gait, preset and damping) on the twin's simulated
                 BNO055 (the twin's IMU, with the world's differences): what the run's controller would have
-                read had the world been the twin. est_psi integrates the estimator's psi_dot as the controller
-                does.
+                read had the world been the twin. est_psi is the heading as the controller tracks it
+                (twin.estimation.heading: from the fused orientation, referenced once at the start; the
+                estimator's psi_dot integrated only while the fused orientation gives none, or for a run whose
+                controller had heading_source "rate").
 
 so `rockwalk compare RUN REPLAY` compares like with like. The release time of a hand start is the run's
 (config.toml release_after_s: a dry or emulated run); for a real run it is estimated from the estimated
@@ -55,11 +57,13 @@ from twin.sim.world import WorldConfig, apply_world, world_from_dict
 #: the controller's lag between a relocation's planned times and the arm (lookahead + 1/gain + the arm's lag, at
 #: the gait defaults): the estimator is told the apex moves over [t_start - LAG, t_end + LAG]
 MOVE_MARGIN = 0.041
-#: how the run's controller told its estimator that the apex moves: twin.control.controller (main at 8d3a64b)
-#: switches apex_moving on at its first relocation and never off again (its last call of a move, at the move's
-#: end, passes now <= t_end + lag, which is true), so the replay's estimator does the same to read as the run's
-#: did; False: on during each relocation only (what the estimator's docstring intends)
-STICKY_MOVING = True
+#: how the run's controller tells its estimator that the apex moves (twin.control.controller._command): each
+#: period of a move, from its start minus the lag until the period its servo target passed the move's end (that
+#: call included), apex_moving(True), and no call otherwise -- the estimator leaves the moving mode by itself
+#: move_settle s after the last one (twin.estimation.estimator, since main's 6b6120c). The replay calls the same
+#: (MoveCalls). It used to call True on every row from the first relocation on ("sticky", what the controller did
+#: before 6b6120c): the replay's estimator then never left the moving mode nor learnt its stiffness and damping,
+#: while the run's did -- which biased the latency fit (27.9-34.5 ms for 20 ms injected, measured)
 #: events of the run copied into the replay's folder: the controller's decisions that moved the arm
 COPIED_EVENTS = ("release", "kick", "zero_velocity", "relocation", "phase", "finish", "fault")
 
@@ -118,6 +122,16 @@ def run_world(run: RunFolder) -> WorldConfig:
     return world_from_dict(run.config.get("world"))
 
 
+def run_heading_source(run: RunFolder) -> str:
+    """Where the run's controller read its heading: config.toml heading_source when the run says, else the
+    controller's default (twin.control.config.ControllerConfig: "imu", the fused orientation)."""
+    from twin.control.config import ControllerConfig
+
+    ctl = run.config.get("controller")
+    src = ctl.get("heading_source") if isinstance(ctl, dict) else run.config.get("heading_source")
+    return str(src) if src is not None else ControllerConfig.__dataclass_fields__["heading_source"].default
+
+
 def run_period(run: RunFolder) -> float:
     t = run.signals["t"]
     return float(np.median(np.diff(t))) if len(t) > 1 else 0.008
@@ -133,14 +147,21 @@ def estimate_release(run: RunFolder, tol: float = math.radians(0.3)) -> float | 
     if not rel:
         return None
     s = run.signals
-    t, phi = s["t"], s["est_phi"]
-    t_rel = float(rel[0]["t"])
-    hold = np.array([p == "hold" for p in s.get("phase", [])], dtype=bool) & (t < t_rel - 0.2) & np.isfinite(phi)
+    return release_from_estimate(s["t"], s["est_phi"], s.get("phase", []), float(rel[0]["t"]), tol)[0]
+
+
+def release_from_estimate(t, phi, phase, t_rel: float, tol: float = math.radians(0.3)) -> tuple[float, float | None]:
+    """(the hand's release, the held rocking angle) from the rows so far: the last row before the controller's
+    release event at t_rel where the estimated phi was still within `tol` of its median over the hold (the rows of
+    phase "hold" up to 0.2 s before t_rel); (t_rel, None) when the hold has no estimate."""
+    t = np.asarray(t, dtype=float)
+    phi = np.asarray(phi, dtype=float)
+    hold = np.array([p == "hold" for p in phase], dtype=bool) & (t < t_rel - 0.2) & np.isfinite(phi)
     if not hold.any():
-        return t_rel
+        return t_rel, None
     phi0 = float(np.median(phi[hold]))
     before = np.nonzero((t <= t_rel) & (np.abs(phi - phi0) <= tol))[0]
-    return float(t[before[-1]]) if len(before) else t_rel
+    return (float(t[before[-1]]) if len(before) else t_rel), phi0
 
 
 class Follower:
@@ -151,8 +172,13 @@ class Follower:
 
     def __init__(self, gait: GaitConfig, twin_scene: SceneConfig, twin_imu: SimImuConfig,
                  world: WorldConfig | None = None, *, q0, start_apex_xy, imu: bool = True, hand: bool | None = None,
-                 arm: str = "ur10", phi0: float | None = None, heading: float | None = None):
+                 arm: str = "ur10", phi0: float | None = None, heading: float | None = None,
+                 heading_source: str = "imu"):
+        from twin.estimation.heading import HeadingTracker
         from twin.sim.hand import Hand
+
+        if heading_source not in ("imu", "rate"):
+            raise ValueError(f"heading_source must be 'imu' or 'rate', got {heading_source!r}")
         from twin.sim.scene import Scene
 
         self.gait = gait
@@ -181,7 +207,14 @@ class Follower:
             self.estimator.held(self.hand is not None)
         self.psi = model_kin.psi_for_lean(phi0, gait.hee, heading)
         self._psi_t: float | None = None
+        # the heading as the controller tracks it (twin.control.controller: the fused orientation's azimuth,
+        # referenced to the start pose's psi at the first sample; psi_dot integrated only when that fails)
+        self.heading = None
+        if self.estimator is not None and heading_source == "imu":
+            self.heading = HeadingTracker(self.estimator.r_bs)
+            self.heading.reference(self.psi)
         self.est = None
+        self.last_sample = None  # the twin's simulated IMU: its last sample the estimator took
         self.params = UR10 if arm == "ur10" else UR10E
         self.last_target = np.asarray(s.arm.joint_positions(), dtype=float)
 
@@ -225,10 +258,19 @@ class Follower:
             if est is None:
                 continue
             t_state = est.t_device if est.t_state is None else est.t_state
-            if self._psi_t is not None and not est.reset:
+            psi_m = None
+            if self.heading is not None:
+                try:
+                    psi_m = self.heading.update(x.quat)
+                except ValueError:  # a degenerate quaternion: the rate, as the controller does
+                    psi_m = None
+            if psi_m is not None:
+                self.psi = psi_m
+            elif self._psi_t is not None and not est.reset:
                 self.psi += est.psi_dot * (t_state - self._psi_t)
             self._psi_t = t_state
             self.est = est
+            self.last_sample = x
 
     def row(self, t: float) -> dict:
         """The twin's columns of a signals row at the run's time t."""
@@ -260,13 +302,40 @@ class Follower:
         self.close()
 
 
-def _moving_windows(run: RunFolder) -> list[tuple[float, float]]:
-    out = []
-    for e in run.events_of("relocation") + run.events_of("kick"):
-        t0 = float(e.get("t_start", e.get("t", 0.0)))
-        d = float(e.get("duration", 0.8))
-        out.append((t0 - MOVE_MARGIN, t0 + d + MOVE_MARGIN))
-    return sorted(out)
+class MoveCalls:
+    """The periods at which the run's controller said apex_moving(True) (see above), from its relocation and kick
+    events: `add(event)` as they come (in time order of their moves), `at(now)` for each row in turn -- True when
+    the controller called apex_moving(True) in the period ending at `now`."""
+
+    def __init__(self, lag: float = MOVE_MARGIN):
+        self.lag = float(lag)
+        self._moves: list[tuple[float, float]] = []  # (t_start, t_end), run's clock
+        self._i = 0
+
+    def add(self, event: dict) -> None:
+        t_start = float(event.get("t_start", float(event.get("t", 0.0)) + self.lag))
+        self._moves.append((t_start, t_start + float(event.get("duration", 0.8))))
+        self._moves[self._i:] = sorted(self._moves[self._i:])
+
+    def at(self, now: float) -> bool:
+        if self._i >= len(self._moves):
+            return False
+        t_start, t_end = self._moves[self._i]
+        t = now + self.lag  # the servo target's time (the controller feeds the stream `lag` ahead)
+        if t < t_start - 1e-9:
+            return False
+        if t > t_end + 1e-12:  # the move's last period: the controller says True once more, then holds its end
+            self._i += 1
+        return True
+
+
+def controller_lag(gait: GaitConfig, run: RunFolder | None = None) -> float:
+    """The controller's stream lead (twin.control.controller: lookahead + 1 / gain + the workcell's arm lag)."""
+    from twin.control.config import Workcell
+
+    wc = run.config.get("workcell") if run is not None else None
+    arm_lag = float(wc.get("arm_lag", Workcell().arm_lag)) if isinstance(wc, dict) else Workcell().arm_lag
+    return gait.lookahead_time + 1.0 / gait.servo_gain + arm_lag
 
 
 def replay(run_dir: str | Path, out: str | Path, config: ReplayConfig | None = None, *,
@@ -304,7 +373,10 @@ def replay(run_dir: str | Path, out: str | Path, config: ReplayConfig | None = N
     else:
         raise ValueError(f"{run.path}: the run says nowhere where it started (no start_xy, no start event)")
     arm_kind = run.config.get("robot", {}).get("arm", "ur10") if isinstance(run.config.get("robot"), dict) else "ur10"
-    windows = [(a - t0, b - t0) for a, b in _moving_windows(run)]
+    calls = MoveCalls(controller_lag(gait, run))
+    for e in sorted(run.events_of("relocation") + run.events_of("kick"),
+                    key=lambda e: float(e.get("t_start", e["t"]))):
+        calls.add(e)
     end_tau = float(tau[-1]) if cfg.max_time is None else min(float(tau[-1]), cfg.max_time - t0)
     config_dict = {"kind": "replay", "source": str(run.path), "source_kind": run.config.get("kind", ""),
                    "rate_hz": round(1.0 / period), "start_xy": list(start_xy), "gait": dataclasses.asdict(gait),
@@ -320,7 +392,7 @@ def replay(run_dir: str | Path, out: str | Path, config: ReplayConfig | None = N
     apex_cmd = [sig.get(f"apex_cmd_{k}", np.full(len(tau), math.nan)) for k in "xyz"]
     bar = None
     with Follower(gait, twin_scene, twin_imu, cfg.world, q0=qs[0], start_apex_xy=start_xy, imu=cfg.imu,
-                  arm=arm_kind) as f:
+                  arm=arm_kind, heading_source=run_heading_source(run)) as f:
         if cfg.drive == "q":
             # the setpoint held over each period that brings the twin's arm (a discrete first-order servo: each
             # physics step closes kp = dt / T of the error) from the measured q[k-1] to the measured q[k]
@@ -351,7 +423,6 @@ def replay(run_dir: str | Path, out: str | Path, config: ReplayConfig | None = N
             seen = run.events_of("release")
             seen_tau = float(seen[0]["t"]) - t0 if seen else (release_tau if release_tau is not None else None)
             estimator_held = seen_tau is not None and gait.start == "hand"
-            w = 0
             rows = 0
             for k in range(len(tau)):
                 if tau[k] > end_tau + 1e-9:
@@ -371,12 +442,8 @@ def replay(run_dir: str | Path, out: str | Path, config: ReplayConfig | None = N
                 if estimator_held and tau[k] >= seen_tau - 1e-9:
                     f.released()
                     estimator_held = False
-                if STICKY_MOVING:
-                    f.apex_moving(bool(windows) and tau[k] >= windows[0][0] - 1e-9)
-                else:
-                    while w < len(windows) and windows[w][1] < tau[k]:
-                        w += 1
-                    f.apex_moving(w < len(windows) and windows[w][0] <= tau[k] <= windows[w][1])
+                if calls.at(float(t_run[k])):
+                    f.apex_moving(True)
                 writer.signal(row)
                 rows += 1
                 if bar is not None and k % 50 == 0:
@@ -396,5 +463,5 @@ def replay(run_dir: str | Path, out: str | Path, config: ReplayConfig | None = N
                         release_s=release, summary=summary)
 
 
-__all__ = ["Follower", "ReplayConfig", "ReplayResult", "estimate_release", "replay", "run_gait", "run_imu",
-           "run_scene", "run_world"]
+__all__ = ["Follower", "MoveCalls", "ReplayConfig", "ReplayResult", "controller_lag", "estimate_release", "replay",
+           "run_gait", "release_from_estimate", "run_heading_source", "run_imu", "run_scene", "run_world"]

@@ -15,7 +15,9 @@ Timing. The step timing difference of step k is the shift that best aligns B's p
 searched near the previous step's shift: after "steps" alignment it grows with a period difference; after
 "clock" alignment it is how much later B's signal moves than A's (positive: B later). A latency that delays only the
 measured signal (the IMU's) shows here when A's estimate is compared with its replay's: the replay's object
-moves with A's arm, so its estimated phi is A's, minus A's extra latency. The event lag (the controller's step
+moves with A's arm, so its estimated phi is A's, minus A's extra latency. With the estimated source the
+comparison ends at either run's finish event (a run's controller stops reading the IMU there: its estimate
+freezes, while a replay's goes on). The event lag (the controller's step
 zero minus the signal's own turning point) is each run's own figure.
 
 Pure numpy; imports model/ (through metrics) only.
@@ -170,6 +172,15 @@ def compare_runs(path_a: str | Path, path_b: str | Path, config: CompareConfig |
         offset, _ = best_shift(oa.t, oa.phi, ob.t, ob.phi, coarse, lo, hi, cfg.max_lag, cfg.grid)
         if not math.isfinite(offset):
             offset = coarse
+    # the estimator stops at a run's finish (its controller no longer reads the IMU: est_* freeze), so with the
+    # estimated source nothing after either run's finish is compared (A's clock)
+    cut = math.inf
+    if source == "est":
+        for run, shift in ((a, 0.0), (b, offset)):
+            fin = run.events_of("finish")
+            if fin:
+                cut = min(cut, float(fin[0]["t"]) - shift)
+        walk_a &= oa.t <= cut
     # global lag after the alignment, over the whole compared walk
     lo_w, hi_w = float(oa.t[walk_a][0]), float(oa.t[walk_a][-1])
     lag, corr = best_shift(oa.t, oa.phi, ob.t, ob.phi, offset, lo_w, hi_w, cfg.step_lag, cfg.grid)
@@ -180,8 +191,8 @@ def compare_runs(path_a: str | Path, path_b: str | Path, config: CompareConfig |
     prev = offset
     for k in range(n):
         tk = sa.t_turn[k] if math.isfinite(sa.t_turn[k]) else sa.t_event[k]
-        s, _ = best_shift(oa.t, oa.phi, ob.t, ob.phi, prev, tk - cfg.window, tk + cfg.window, cfg.step_lag,
-                          cfg.grid)
+        s, _ = best_shift(oa.t, oa.phi, ob.t, ob.phi, prev, tk - cfg.window, min(tk + cfg.window, cut),
+                          cfg.step_lag, cfg.grid)
         timing.append(s - offset if math.isfinite(s) else math.nan)
         if math.isfinite(s):
             prev = s
