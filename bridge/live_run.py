@@ -22,6 +22,10 @@ low speed and only once confirmed; the controller then holds it (HOLD), the pers
 the floor and A in the cage and lets go, and the controller takes over when the IMU shows the release. If the
 arm is already there (the emulated bench puts it there), nothing moves before the controller starts.
 
+The shadow twin (`shadow`, on by default; twin.experiments.shadow) runs beside the robot in its own process,
+fed the controller's rows (the measured joints) and events without waiting for it: shadow.csv in the run
+folder, `shadow_off` in events.jsonl if it could not keep up, its figures in summary.json's "shadow".
+
 With `dry_run_first` the dry run of the identical settings runs first (bridge.dry_run.run_dry, into RUN_DIR/dry-run)
 and its figures are logged beside the live run's: summary.json's "dry_run", and its own folder.
 
@@ -87,6 +91,10 @@ class LiveRunConfig:
     rtde_port: int = 30004
     script_port: int = 30003
     rtde_timeout: float = 2.0
+    #: the shadow twin beside the robot (twin.experiments.shadow: its own process, shadow.csv), switched off by
+    #: itself when it falls more than shadow_lag_limit s behind the rows
+    shadow: bool = True
+    shadow_lag_limit: float = 1.0
 
     def __post_init__(self):
         for name in ("approach_speed", "approach_accel", "imu_check"):
@@ -301,18 +309,69 @@ def apex_displacement(events: list[dict], result) -> tuple[float, float, float]:
 class _ProgressLog:
     """The controller's RunLog: the run folder's writer, and a progress bar on steps."""
 
-    def __init__(self, writer, bar=None):
-        self.writer, self.bar = writer, bar
+    def __init__(self, writer, bar=None, shadow=None):
+        self.writer, self.bar, self.shadow = writer, bar, shadow
         self._last = 0
+        self._rows = 0
 
     def signal(self, row: dict) -> None:
         self.writer.signal(row)
+        sh = self.shadow
+        if sh is not None and sh.active:
+            sh.signal(row)
+            self._rows += 1
+            if self._rows % 25 == 0 and (off := sh.poll()) is not None:
+                _shadow_off_event(self.writer, off, row["t"])
         if self.bar is not None and row.get("step", 0) != self._last:
             self.bar.update(row["step"] - self._last)
             self._last = row["step"]
 
     def event(self, kind: str, t: float, **data) -> None:
         self.writer.event(kind, t, **data)
+        if self.shadow is not None:
+            self.shadow.event(kind, t, **data)
+
+
+def _start_shadow(cfg: LiveRunConfig, out: Path, start_xy, report):
+    """The shadow twin's process (twin.experiments.shadow.ShadowFeed), started and ready before the robot's
+    connection (its start-up would otherwise starve the RTDE keepalive); None if it did not start."""
+    from bridge.rtde.backend import period_for_version
+    from bridge.rtde.client import RtdeClient
+    from twin.experiments.shadow import ShadowFeed
+
+    probe = RtdeClient(cfg.robot, port=cfg.rtde_port, timeout=cfg.rtde_timeout)
+    try:
+        period = period_for_version(probe.controller_version)
+    finally:
+        probe.close()
+    out.mkdir(exist_ok=True)
+    w0 = time.monotonic()
+    feed = ShadowFeed(out / "shadow.csv", gait=cfg.gait, start_xy=start_xy, period=period,
+                      lag_limit=cfg.shadow_lag_limit)
+    if not feed.wait_ready(60.0):
+        report(f"shadow twin: not ready after {time.monotonic() - w0:.0f} s, running without it")
+        feed.close(timeout=5.0)
+        return None
+    report(f"shadow twin: ready in {time.monotonic() - w0:.1f} s (its own process, shadow.csv; off by itself if "
+           f"it falls {cfg.shadow_lag_limit:g} s behind)")
+    return feed
+
+
+def _shadow_off_event(writer, off: dict, t_now: float) -> None:
+    """events.jsonl's `shadow_off`: at the row the shadow gave up on (or now, when it failed on none)."""
+    t = off.get("t")
+    t = float(t) if isinstance(t, (int, float)) and math.isfinite(t) else float(t_now)
+    writer.event("shadow_off", t, **{k: v for k, v in off.items() if k != "t"})
+
+
+def _events(writer) -> list:
+    from twin.runs.folder import RunFolder
+
+    try:
+        writer.flush()
+        return RunFolder(writer.path).events
+    except (OSError, ValueError):
+        return []
 
 
 def connect(cfg: LiveRunConfig, ccfg: ControllerConfig, safety: SafetyConfig):
@@ -397,7 +456,13 @@ def run_live(cfg: LiveRunConfig, out: str | Path, *, report: Callable[[str], Non
         ds = dry.summary
         report(f"  dry run: {ds['steps']} steps, {ds['displacement_m']:.3f} m in {ds['duration_s']:.1f} s "
                f"({ds['speed_cm_s']:.2f} cm/s), stopped because {ds['stopped_because']}")
-    robot, imu = connect(cfg, ccfg, safety)
+    shadow = _start_shadow(cfg, out, start_xy, report) if cfg.shadow else None
+    try:
+        robot, imu = connect(cfg, ccfg, safety)
+    except BaseException:
+        if shadow is not None:
+            shadow.close(timeout=5.0)
+        raise
     if on_connected is not None:
         on_connected(robot, imu)
     writer = None
@@ -437,7 +502,8 @@ def run_live(cfg: LiveRunConfig, out: str | Path, *, report: Callable[[str], Non
                        "workcell": dataclasses.asdict(ccfg.workcell), "safety": dataclasses.asdict(safety),
                        "supervisor": dataclasses.asdict(ccfg.supervisor), "dry_run_first": cfg.dry_run_first,
                        "seed": cfg.seed, "hold_grace_s": cfg.hold_grace,
-                       "imu_timeout_s": ccfg.supervisor.imu_timeout, "relaxed_watchdogs": cfg.relaxed_watchdogs}
+                       "imu_timeout_s": ccfg.supervisor.imu_timeout, "relaxed_watchdogs": cfg.relaxed_watchdogs,
+                       "heading_source": ccfg.heading_source, "shadow": shadow is not None}
         writer = RunWriter(out, config_dict)
         writer.event("checks", robot.clock.now(), **checks)
         bar = None
@@ -453,7 +519,7 @@ def run_live(cfg: LiveRunConfig, out: str | Path, *, report: Callable[[str], Non
 
             paper = paper_waypoints(gait, ConeKinematics(load_preset(ccfg.preset).geometry, gait.ab), start_xy)
         imu.drain()  # what came while checking and approaching is stale
-        ctl = RockWalkController(robot, imu, robot.clock, ccfg, log=_ProgressLog(writer, bar), mount=mount,
+        ctl = RockWalkController(robot, imu, robot.clock, ccfg, log=_ProgressLog(writer, bar, shadow), mount=mount,
                                  paper_plan=paper)
         hold = ccfg.supervisor.release_timeout if gait.start == "hand" else 0.0
         max_time = cfg.max_time if cfg.max_time is not None else hold + 2.2 * gait.steps * 1.6 + 10
@@ -479,6 +545,12 @@ def run_live(cfg: LiveRunConfig, out: str | Path, *, report: Callable[[str], Non
             robot.close()
             imu_stats = imu.stats()
             imu.close()
+        if shadow is not None:  # after the arm stopped: it finishes its backlog
+            shadow_summary = shadow.close()
+            if writer is not None:
+                if shadow.off is not None and not any(e.get("event") == "shadow_off" for e in _events(writer)):
+                    _shadow_off_event(writer, shadow.off, robot.clock.now())
+                summary["shadow"] = shadow_summary
         if writer is not None:
             result = ctl.result if ctl is not None else None
             writer.flush()

@@ -1,7 +1,7 @@
 """`rockwalk run`: the live run -- the rock-and-walk controller on a UR10 over RTDE, with the IMU on its serial link.
 
     rockwalk run --robot HOST --imu URL [--arm] [gait flags as `rockwalk sim`] [--mount FILE.toml] [--out RUN_DIR]
-                 [--json] [--dry-run-first] [--yes]
+                 [--json] [--dry-run-first] [--no-shadow] [--yes]
 
 The library does the work (bridge.live_run.run_live): pre-motion checks (printed), the move to the start pose
 (asked first; `--yes` confirms it without asking), the controller, the run folder (the dry run's, without the
@@ -14,6 +14,7 @@ cannot be reached (one line naming the flag, nothing moved).
 """
 from __future__ import annotations
 
+import argparse
 import json
 import math
 import sys
@@ -64,6 +65,10 @@ def add_arguments(p) -> None:
                    help="first run the dry run of the identical settings (in RUN_DIR/dry-run) and log its figures "
                         "beside the live run's")
     p.add_argument("--seed", type=v.count(0, 2**31 - 1), default=0, help="the dry run's simulated IMU seed")
+    p.add_argument("--shadow", action=argparse.BooleanOptionalAction, default=True,
+                   help="the shadow twin beside the robot, driven by its measured joints, in its own process: "
+                        "shadow.csv in the run folder; it switches itself off (event shadow_off) when it falls "
+                        "more than 1 s behind (default: on; --no-shadow: none)")
     p.add_argument("--yes", action="store_true", help="move to the start pose without asking")
     p.add_argument("--no-plots", action="store_true", help="skip the PNG plots")
     p.add_argument("--json", action="store_true", help="print summary.json (the checks go to stderr)")
@@ -107,7 +112,8 @@ def run(args) -> int:
                             start_xy=tuple(args.start_xy) if args.start_xy else None, speed_fraction=args.speed_fraction,
                             tcp_speed_max=args.tcp_speed_max, release_timeout=args.release_timeout,
                             imu_timeout=args.imu_timeout, relaxed_watchdogs=args.relaxed_watchdogs,
-                            max_time=args.max_time, dry_run_first=args.dry_run_first, seed=args.seed)
+                            max_time=args.max_time, dry_run_first=args.dry_run_first, seed=args.seed,
+                            shadow=args.shadow)
     except LiveRunRefused as exc:
         raise UsageError(exc.flag, str(exc).split(": ", 1)[-1]) from None
     report = (lambda line: print(line, file=sys.stderr, flush=True)) if args.json else \
@@ -143,6 +149,11 @@ def run(args) -> int:
     if dry:
         print(f"  dry run (same settings): {dry['displacement_m']:.3f} m (A': {dry['apex_displacement_m']:.3f} m) in "
               f"{dry['duration_s']:.1f} s, stopped because {dry['stopped_because']} ({dry['folder']})")
+    sh = s.get("shadow")
+    if sh:
+        lag = (sh.get("lag_ms") or {}).get("p99")
+        print(f"  shadow twin: {sh.get('state')}, {sh.get('rows', 0)} rows in {res.out / 'shadow.csv'}"
+              + (f", lag p99 {lag:.1f} ms" if lag is not None else ""))
     if s.get("recover"):
         print(f"  to recover: {s['recover']}")
     return 1 if s.get("fault") else 0

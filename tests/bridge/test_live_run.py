@@ -8,6 +8,7 @@ Lean: 125 Hz (a CB3 controller), 4 steps. The walk itself (within 10 % of the dr
 Hz, loop timing) is measured by benchmarks/bench_live.py, not here."""
 from __future__ import annotations
 
+import dataclasses
 import json
 import math
 import os
@@ -342,3 +343,74 @@ def test_link_timing_counts_commands_that_missed_their_period():
     assert f["arrival_ms"]["p50"] == pytest.approx(8.0) and f["response_ms"]["max"] == pytest.approx(1.0)
     assert lt.to_controller([100.004])[0] == pytest.approx(5.004)
     assert lt.to_controller([100.1])[0] == pytest.approx(5.04 + (100.1 - 100.04))  # beyond: the host's pace
+
+
+# ---- the shadow twin (issue 12: twin.experiments.shadow, on by default) ----------------------------------------
+def _shadow_rows(out: Path) -> dict:
+    d = np.genfromtxt(out / "shadow.csv", delimiter=",", names=True)
+    return {k: np.atleast_1d(d[k]) for k in d.dtype.names}
+
+
+def test_shadow_twin_follows_the_emulated_object(tmp_path):
+    """A live run against the emulator with the shadow on (the default): shadow.csv holds a row for every row of
+    signals.csv, and the shadow's object -- driven only by the measured joints, started from the estimated lean,
+    released where the estimate says -- rocks as the emulator's world did (its truth file, which neither the
+    controller nor the shadow reads): within a small fraction of the rocking itself."""
+    from twin.experiments.shadow import FILE_COLUMNS
+
+    out = tmp_path / "run"
+    with _emulator(tmp_path, truth=True) as emu:
+        res = run_live(_cfg(emu), out, report=lambda line: None, confirm=None, plots=False)
+    s = res.summary
+    assert s["stopped_because"] == "steps", s.get("message")
+    run = _complete(out)
+    assert run.config["shadow"] is True
+    sh = s["shadow"]
+    assert sh["state"] == "on" and sh["off"] is None and sh["error"] is None, sh
+    assert not run.events_of("shadow_off")
+    rows = _shadow_rows(out)
+    assert tuple(rows) == FILE_COLUMNS
+    t_sig = np.asarray(run.signals["t"], dtype=float)
+    assert np.array_equal(rows["t"], t_sig) and sh["rows"] == len(t_sig)
+    assert sh["lag_ms"]["max"] <= 1e3 * sh["lag_limit_s"]
+    # started from the estimate: the held lean the estimator read (the hand holds the object at the gait's 14 deg)
+    assert abs(sh["phi0_deg"] - 14.0) < 1.5, sh["phi0_deg"]
+    # the shadow's rocking angle against the emulator's, on the emulator's clock (the RTDE packages' timestamps)
+    truth = np.genfromtxt(tmp_path / "truth.csv", delimiter=",", names=True)
+    walk = (rows["t"] >= res.controller.t_release) & (rows["t"] <= res.controller.step_zero_times[-1])
+    t_emu = res.link_timing.to_controller(rows["t"][walk])
+    phi_true = np.interp(t_emu, truth["t"], truth["phi"])
+    err = np.degrees(np.sqrt(np.mean((rows["shadow_phi"][walk] - phi_true) ** 2)))
+    swing = np.degrees(np.sqrt(np.mean(phi_true ** 2)))
+    assert swing > 5.0 and err < 0.25 * swing, (err, swing)
+    # and its simulated IMU is a BNO055's: unit quaternions, gravity's reaction on the accelerometer
+    qn = np.sqrt(sum(rows[f"shadow_imu_q{c}"][walk] ** 2 for c in "wxyz"))
+    g = np.sqrt(sum(rows[f"shadow_imu_a{c}"][walk] ** 2 for c in "xyz"))
+    assert np.all(np.abs(qn - 1.0) < 1e-3) and 8.0 < np.median(g) < 11.5
+
+
+def test_shadow_twin_that_falls_behind_switches_itself_off(tmp_path):
+    """A lag limit no process can meet (0.1 ms): the shadow switches itself off at its first live row, says so in
+    events.jsonl and summary.json, and the walk goes on to its steps regardless."""
+    out = tmp_path / "run"
+    with _emulator(tmp_path, steps=2) as emu:
+        cfg = dataclasses.replace(_cfg(emu, steps=2), shadow_lag_limit=1e-4)
+        res = run_live(cfg, out, report=lambda line: None, confirm=None, plots=False)
+    s = res.summary
+    assert s["stopped_because"] == "steps", s.get("message")
+    run = _complete(out)
+    off = run.events_of("shadow_off")
+    assert len(off) == 1 and off[0]["lag_s"] > 1e-4 and off[0]["lag_limit_s"] == 1e-4
+    assert s["shadow"]["state"] == "switched off" and s["shadow"]["off"]["t"] == off[0]["t"]
+    rows = _shadow_rows(out)
+    assert 1 <= len(rows["t"]) < len(run.signals["t"]) and rows["t"][-1] <= off[0]["t"]
+
+
+def test_no_shadow_runs_without_it(tmp_path):
+    out = tmp_path / "run"
+    with _emulator(tmp_path, steps=2) as emu:
+        cfg = dataclasses.replace(_cfg(emu, steps=2), shadow=False)
+        res = run_live(cfg, out, report=lambda line: None, confirm=None, plots=False)
+    assert res.summary["stopped_because"] == "steps"
+    assert not (out / "shadow.csv").exists() and "shadow" not in res.summary
+    assert RunFolder(out).config["shadow"] is False
