@@ -71,7 +71,6 @@ def test_rocking_motion_derivatives_and_no_slip():
         rm, _ = m.pose(t - h)
         rdot = (rp - rm) / (2 * h)
         assert np.allclose(skew_inv(rdot @ r.T), om, atol=1e-7)  # omega_world from R-dot R^T
-        p = [m.sensor_position_world(t + k * h) for k in (-1, 0, 1)]
         h2 = 1e-4
         p2 = [m.sensor_position_world(t + k * h2) for k in (-1, 0, 1)]
         assert np.allclose((p2[2] - 2 * p2[1] + p2[0]) / h2**2, acc, atol=1e-5)

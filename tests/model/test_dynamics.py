@@ -137,7 +137,7 @@ def test_moving_apex_newton_euler_and_power_balance():
         assert x[3] > 0  # the floor pushes up
         # power balance: dE/dt = F_A . v_A
         h = 1e-5
-        sol = integrate.solve_ivp(m.general_rhs(traj), (t - h, t + h), [0, 0, 0], max_step=1)  # warm the cache
+        integrate.solve_ivp(m.general_rhs(traj), (t - h, t + h), [0, 0, 0], max_step=1)  # warm the cache
         y_p = y + h * np.array([dpsi, y[2], udot])
         y_m = y - h * np.array([dpsi, y[2], udot])
         dedt = (m.energy(t + h, y_p, traj) - m.energy(t - h, y_m, traj)) / (2 * h)
@@ -156,7 +156,6 @@ def test_relocation_about_contact_keeps_lateral_no_slip_and_pumps(model):
     """An arc move about the contact: no radial slip needed (v_A is perpendicular to A'G at the start), and the
     yaw-roll coupling moves the rim angle outward (docs/sources.md s10): the next amplitude grows."""
     rock = math.radians(14)
-    t_end = model.step_duration(rock)
     kin = model.kin
     conf = kin.rest_configuration(np.array([0.0, 0.0, H]), -rock, math.pi / 2)
     g = conf.contact
