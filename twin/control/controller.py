@@ -667,12 +667,9 @@ class RockWalkController:
         st, est = self.state, self.est
         row = {"t": now, "phase": self.phase.value, "step": self.steps, "moving": int(self._moving(now))}
         if st is not None:
-            for i in range(6):
-                row[f"q{i}"] = st.q[i]
-            for i in range(6):
-                row[f"target_q{i}"] = st.target_q[i]
-            for i, k in enumerate(("x", "y", "z", "rx", "ry", "rz")):
-                row[f"tcp_{k}"] = st.tcp_pose[i]
+            row.update(zip(_Q_COLUMNS, st.q))
+            row.update(zip(_TARGET_Q_COLUMNS, st.target_q))
+            row.update(zip(_TCP_COLUMNS, st.tcp_pose))
         if self.move is not None and now + self.lag >= self.move.t_start:
             apex_cmd = self.move.apex_at(min(max((now + self.lag - self.move.t_start) / self.move.duration, 0.0), 1.0))
         else:
@@ -690,5 +687,10 @@ class RockWalkController:
         row["arrival"] = self.result.arrivals[-1] if self.result.arrivals else math.nan
         self.log.signal(row)
 
+
+# the signal columns of the robot's state (built once: _log runs every period)
+_Q_COLUMNS = tuple(f"q{i}" for i in range(6))
+_TARGET_Q_COLUMNS = tuple(f"target_q{i}" for i in range(6))
+_TCP_COLUMNS = tuple(f"tcp_{k}" for k in ("x", "y", "z", "rx", "ry", "rz"))
 
 __all__ = ["ControllerResult", "Phase", "Relocation", "RockWalkController", "RunLog", "StopReason"]  # (re-exported)

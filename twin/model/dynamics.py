@@ -427,7 +427,10 @@ class RockingModel:
             rot = body_rotation(psi, th.real, phi)
             Iw = rot @ Ib @ rot.T
             gen_mass = m * vu @ vu + wu @ Iw @ wu
-            force = m * (acc_b - np.array([0.0, 0.0, -g])) @ vu + (Iw @ alpha_b + np.cross(w, Iw @ w)) @ wu
+            h = Iw @ w
+            # w x (Iw w), written out (np.cross's own products and differences, ~10x cheaper on one 3-vector)
+            gyro = np.array([w[1] * h[2] - w[2] * h[1], w[2] * h[0] - w[0] * h[2], w[0] * h[1] - w[1] * h[0]])
+            force = m * (acc_b - np.array([0.0, 0.0, -g])) @ vu + (Iw @ alpha_b + gyro) @ wu
             if cdamp:
                 rr = np.array([x.real for x in r])
                 rw = np.array([[math.cos(psi + math.pi / 2), -math.sin(psi + math.pi / 2), 0],

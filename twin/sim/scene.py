@@ -464,13 +464,35 @@ class Scene:
         """The object's true state now, as the run folders' truth columns: the angles (psi, theta, phi), the
         nominal apex point (AB along the rod; its height above the floor), the disk centre and the rim's lowest
         point (the contact)."""
-        pos, rot = self._body_pose()
-        psi, theta, phi = euler_from_rotation(rot)
-        apex = pos + rot @ self.kin.apex_body
-        g = rim_lowest_point(pos, rot, self.geometry.rim_radius)
+        # in plain floats (it runs every control period, and numpy is slow on 3-vectors): the formulas of
+        # _body_pose, euler_from_rotation and rim_lowest_point, equal to them within round-off
+        com, (x, y, z, w) = p.getBasePositionAndOrientation(self.object, physicsClientId=self.client)
+        xx, yy, zz, xy, xz, yz, wx, wy, wz = x * x, y * y, z * z, x * y, x * z, y * z, w * x, w * y, w * z
+        ri = ((1.0 - 2.0 * (yy + zz), 2.0 * (xy - wz), 2.0 * (xz + wy)),
+              (2.0 * (xy + wz), 1.0 - 2.0 * (xx + zz), 2.0 * (yz - wx)),
+              (2.0 * (xz - wy), 2.0 * (yz + wx), 1.0 - 2.0 * (xx + yy)))
+        m = self._r_bi.tolist()  # R_wb = R_wi R_bi^T
+        rb = [[a[0] * b[0] + a[1] * b[1] + a[2] * b[2] for b in m] for a in ri]
+        cb = self._com_b.tolist()
+        pos = [com[i] - (rb[i][0] * cb[0] + rb[i][1] * cb[1] + rb[i][2] * cb[2]) for i in range(3)]
+        n0, n1, n2 = rb[0][2], rb[1][2], rb[2][2]  # the base normal, world
+        theta = math.atan2(math.hypot(n0, n1), n2)
+        psi_p = math.atan2(n1, n0)
+        cp, sp, ct, st = math.cos(psi_p), math.sin(psi_p), math.cos(theta), math.sin(theta)
+        # Rz(phi) = Ry(-theta) Rz(-psi') R_wb: its first column's (x, y)
+        phi = math.atan2(-sp * rb[0][0] + cp * rb[1][0], ct * cp * rb[0][0] + ct * sp * rb[1][0] - st * rb[2][0])
+        psi = (psi_p - math.pi / 2 + math.pi) % (2 * math.pi) - math.pi
+        ab = self.kin.apex_body.tolist()
+        apex = [pos[i] + rb[i][0] * ab[0] + rb[i][1] * ab[1] + rb[i][2] * ab[2] for i in range(3)]
+        dx, dy, dz = n2 * n0, n2 * n1, -1.0 + n2 * n2  # -e_z projected onto the base plane
+        sn = math.sqrt(dx * dx + dy * dy + dz * dz)
+        if sn < 1e-12:  # lying flat: the body +x direction (as rim_lowest_point)
+            dx, dy, dz, sn = rb[0][0], rb[1][0], rb[2][0], 1.0
+        rr = self.geometry.rim_radius
         return {"true_phi": phi, "true_theta": theta, "true_psi": psi, "true_apex_x": apex[0],
                 "true_apex_y": apex[1], "true_apex_z": apex[2] - self.rim_floor_offset, "true_centre_x": pos[0],
-                "true_centre_y": pos[1], "true_contact_x": g[0], "true_contact_y": g[1]}
+                "true_centre_y": pos[1], "true_contact_x": pos[0] + rr * dx / sn,
+                "true_contact_y": pos[1] + rr * dy / sn}
 
     def euler(self) -> tuple[float, float, float]:
         """(psi, theta, phi) of the object now (cheaper than object_state: no contact query)."""
