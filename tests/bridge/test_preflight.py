@@ -156,6 +156,11 @@ def test_premotion_checks_name_a_robot_not_on_loopback_and_an_unknown_mode(setup
     out, lines = _run(setup, robot=_robot(q, version=None))
     assert out["controller_version"] == ""
     assert lines[1].startswith("  controller ?, 125 Hz")
+    robot = _robot(q, period=0.0025)  # 2.5 ms: rounded to even
+    robot.filter.config = SafetyConfig(watchdog_timeout=0.0025)
+    _, lines = _run(setup, robot=robot)
+    assert lines[1].startswith("  controller 3.15.8, 400 Hz (period 2 ms);")
+    assert "stop 4 rad/s^2, host watchdog 2 ms;" in lines[2]
 
 
 @pytest.mark.parametrize("state, names", [
@@ -267,8 +272,10 @@ def test_check_caps_both_sides():
     assert e.value.flag == "--tcp-speed-max"
     assert "declares a TCP speed up to 0.75 m/s; the safety filter allows 0.75 m/s" in str(e.value)
     assert "raise it with --tcp-speed-max 0.75" in str(e.value)
-    # a rounding error's worth over the cap is not a refusal
+    # a rounding error's worth over the cap is not a refusal (up to 1e-12, that included)
     pf.check_caps(g, 0.375 - 1e-13, 0.75 - 1e-13)
+    assert (0.375 - 1e-12) + 1e-12 == 0.375 and (0.75 - 1e-12) + 1e-12 == 0.75
+    pf.check_caps(g, 0.375 - 1e-12, 0.75 - 1e-12)
 
 
 # ---- the reachability check ------------------------------------------------------------------------------------
@@ -300,20 +307,22 @@ def test_check_reachable_heading_walk_goal_and_prediction(setup):
 
 
 # ---- after a fault ---------------------------------------------------------------------------------------------
-@pytest.mark.parametrize("message, start", [
-    ("ProtectiveStop: PROTECTIVE stop (safety mode 3)", "protective stop: find what the arm touched"),
-    ("the protective stop after the link was lost", "protective stop: "),
-    ("Emergency stop pressed", "emergency stop: release the button"),
-    ("LinkLost: no RTDE package for 0.1 s", "the RTDE link dropped"),
-    ("no Package came", "the RTDE link dropped"),
-    ("the controller Closed The Connection", "the RTDE link dropped"),
-    ("NotRunning: the program stopped: Stale commands", "the servo program stopped the arm"),
-    ("program FAULT 3", "the servo program stopped the arm"),
-    ("WatchdogTripped: host watchdog", "the host watchdog stopped the arm"),
-    ("RobotTimeout: something else", "check the robot's state on the pendant"),
+@pytest.mark.parametrize("message, start, end", [
+    ("ProtectiveStop: PROTECTIVE stop (safety mode 3)", "protective stop: find what the arm touched", "anew)"),
+    ("the protective stop after the link was lost", "protective stop: ", "anew)"),
+    ("Emergency stop pressed", "emergency stop: release the button", "again"),
+    ("LinkLost: nothing for 0.1 s", "the RTDE link dropped", "again"),
+    ("the Link is down", "the RTDE link dropped", "again"),
+    ("no Package came", "the RTDE link dropped", "again"),
+    ("the controller Closed The Connection", "the RTDE link dropped", "again"),
+    ("NotRunning: the program stopped: Stale commands", "the servo program stopped the arm",
+     "again on a less loaded machine"),
+    ("program FAULT 3", "the servo program stopped the arm", "again on a less loaded machine"),
+    ("WatchdogTripped: host watchdog", "the host watchdog stopped the arm", "again"),
+    ("RobotTimeout: something else", "check the robot's state on the pendant", "again"),
 ])
-def test_recovery_advice_for_each_fault(message, start):
+def test_recovery_advice_for_each_fault(message, start, end):
     advice = pf.recovery_advice(message)
     assert advice.startswith(start), advice
-    assert advice.endswith("again") or advice.endswith("anew)") or "again on a less loaded machine" in advice
+    assert advice.endswith(end), advice
     assert "`rockwalk run`" in advice

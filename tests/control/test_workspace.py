@@ -158,3 +158,121 @@ def test_first_unreachable_ur10e_uses_its_own_parameters():
     shoulder = np.array([0.0, -0.9, 1.0 + ur10.UR10E.d1])
     dist = float(np.linalg.norm(at - shoulder))
     assert dist > 1.2 and why == f"tool0 {dist:.2f} m from the shoulder (reach 1.2 m)"
+
+
+def test_first_unreachable_measures_tool0_not_the_apex():
+    # the twin's cage: the apex 0.2 m along tool0's z; the reach is tool0's distance from the shoulder
+    wc = dataclasses.replace(WC, tcp_offset=(0.0, 0.0, 0.2))
+    t = ur10_fast.fk(Q_REF, ur10.UR10)
+    t_bw = np.linalg.inv(wc.world_from_base())
+    t_wb = wc.world_from_base()
+    aw0 = np.array([0.05, -0.1, 1.0])
+    t[:3, 3] = t_bw[:3, :3] @ aw0 + t_bw[:3, 3] - t[:3, :3] @ np.array([0.0, 0.0, 0.2])
+    q = ur10_fast.ik_nearest(t, Q_REF)
+    path = np.array([[0.05, -0.1 + 0.002 * k] for k in range(300)])
+    s, at, why = first_unreachable(wc, t, q, aw0, path, swing=0.0)
+    tool_w = [t_wb[:3, :3] @ (t_bw[:3, :3] @ np.array([x, y, 1.0]) + t_bw[:3, 3] - t[:3, :3] @ [0, 0, 0.2])
+              + t_wb[:3, 3] for x, y in path]
+    k = _first_out(tool_w, wc.reach)
+    assert at == pytest.approx([*path[k], 1.0], abs=1e-12) and s == pytest.approx(0.002 * k, abs=1e-12)
+    assert why == f"tool0 {_shoulder_distance(tool_w[k]):.2f} m from the shoulder (reach 1.2 m)"
+    # the apex's own distance would have put the edge elsewhere
+    assert _first_out([np.array([x, y, 1.0]) for x, y in path], wc.reach) != k
+
+
+def test_first_unreachable_goal_from_a_start_off_the_origin():
+    aw0 = (0.05, -0.1)
+    tool, q, aw = _start(aw0)
+    goal = np.array([0.05, 0.9])
+    s, at, why = first_unreachable(WC, tool, q, aw, goal, swing=0.0)
+    line = [np.array([0.05, y, 1.0]) for y in np.linspace(-0.1, 0.9, 51)]  # 1 m in 50 steps
+    k = _first_out(line, WC.reach)
+    assert at == pytest.approx(line[k], abs=1e-12) and s == pytest.approx(0.02 * k, abs=1e-12)
+    # a goal less than one 2 cm step away is one step: with the edge 3 mm past the start and the goal 15 mm,
+    # the goal is reported (not a point between)
+    lo, hi = 0.0, 0.9
+    for _ in range(60):  # the edge along x = 0.05, by bisection on the shoulder distance
+        mid = 0.5 * (lo + hi)
+        lo, hi = (mid, hi) if _shoulder_distance([0.05, mid, 1.0]) <= WC.reach else (lo, mid)
+    y0 = hi - 0.003
+    tool2, q2, aw2 = _start((0.05, y0))
+    s, at, _ = first_unreachable(WC, tool2, q2, aw2, np.array([0.05, y0 + 0.015]), swing=0.0)
+    assert at == pytest.approx([0.05, y0 + 0.015, 1.0], abs=1e-12) and s == pytest.approx(0.015, abs=1e-12)
+
+
+def test_first_unreachable_sides_follow_the_path_s_direction_at_each_point():
+    tool, q, aw = _start()
+    # the sides of a point are across the path there: from its neighbours (at the ends: the one neighbour)
+    for path in ([[0.0, 0.0], [0.0, 0.05]], [[0.0, 0.0], [0.0, 0.05], [0.05, 0.05]]):
+        s, at, _ = first_unreachable(WC, tool, q, aw, np.array(path), swing=0.8)
+        assert s == 0.0 and at == pytest.approx([-0.8, 0.0, 1.0], abs=1e-12), path
+    # at the last point of a path with a bend before it: across the last segment only (the earlier points' sides
+    # are within reach, the last one's x sides are not)
+    s, at, _ = first_unreachable(WC, tool, q, aw, np.array([[-0.05, -0.25], [0.0, 0.0], [0.0, 0.25]]), swing=0.4)
+    assert at == pytest.approx([-0.4, 0.25, 1.0], abs=1e-12)
+    assert s == pytest.approx(math.hypot(0.05, 0.25) + 0.25, abs=1e-12)
+    # no direction (a path standing still): the sides are along y
+    s, at, _ = first_unreachable(WC, tool, q, aw, np.array([[0.0, 0.0], [0.0, 0.0]]), swing=0.8)
+    assert at == pytest.approx([0.0, 0.8, 1.0], abs=1e-12)
+
+
+def test_first_unreachable_ur10e_shoulder_decides_the_edge():
+    # the UR10e's shoulder is 54 mm higher than the UR10's: with points every 2 mm, the edge moves
+    tool, q, aw = _start()
+    path = np.array([[0.0, 0.002 * k] for k in range(200)])
+    got = {}
+    for arm, params in (("ur10", ur10.UR10), ("ur10e", ur10.UR10E)):
+        wc = dataclasses.replace(WC, arm=arm)
+        s, at, _ = first_unreachable(wc, tool, q, aw, path, swing=0.0)
+        shoulder = np.array([0.0, -0.9, 1.0 + params.d1])
+        k = next(i for i, (x, y) in enumerate(path) if np.linalg.norm([x, y, 1.0] - shoulder) > 1.2)
+        assert s == pytest.approx(0.002 * k, abs=1e-12), arm
+        got[arm] = s
+    assert got["ur10e"] < got["ur10"]
+
+
+def test_first_unreachable_checks_the_right_side_too():
+    # a walk along +y at x = 0.3: its right side (+x) is farther from the base than its left and goes out first
+    tool, q, aw = _start((0.3, 0.0))
+    path = np.array([[0.3, 0.02 * k] for k in range(40)])
+    s, at, _ = first_unreachable(WC, tool, q, aw, path, swing=0.2)
+    band = [np.array([x, y, 1.0]) for y in path[:, 1] for x in (0.3, 0.1, 0.5)]
+    k = _first_out(band, WC.reach)
+    assert at == pytest.approx(band[k], abs=1e-12) and at[0] == pytest.approx(0.5, abs=1e-12)
+
+
+def test_first_unreachable_uses_the_workcell_arm_s_ik():
+    # claiming more reach than either arm has, the edge is where the workcell's arm has no IK solution; the UR10
+    # and the UR10e differ there (their wrists), so the other arm's IK would put it elsewhere
+    tool, q, aw = _start()
+    t_bw = np.linalg.inv(WC.world_from_base())
+    path = np.array([[0.0, 0.001 * k] for k in range(480)])
+
+    def first_without_ik(params):
+        for k, (x, y) in enumerate(path):
+            t = tool.copy()
+            t[:3, 3] = t_bw[:3, :3] @ np.array([x, y, 1.0]) + t_bw[:3, 3]
+            try:
+                ur10_fast.ik_nearest(t, q, params)
+            except ValueError:
+                return k
+    k10, k10e = first_without_ik(ur10.UR10), first_without_ik(ur10.UR10E)
+    assert k10 is not None and k10e is not None and k10 != k10e
+    for arm, k in (("ur10", k10), ("ur10e", k10e)):
+        s, at, why = first_unreachable(dataclasses.replace(WC, arm=arm, reach=1.4), tool, q, aw, path, swing=0.0)
+        assert why == "no IK solution" and s == pytest.approx(0.001 * k, abs=1e-12), arm
+
+
+def test_first_unreachable_a_point_exactly_at_the_reach_is_inside():
+    tool, q, aw = _start()
+    wc0 = WC
+    t_bw = np.linalg.inv(wc0.world_from_base())
+    tcp = np.asarray(wc0.tcp_offset, dtype=float)
+    shoulder = np.array([0.0, 0.0, ur10.UR10.d1])
+    aw1 = np.array([0.0, 0.25, 1.0])
+    ab = t_bw[:3, :3] @ aw1 + t_bw[:3, 3]  # tool0 there, as the check computes it
+    dist = float(np.linalg.norm(ab - tool[:3, :3] @ tcp - shoulder))
+    wc = dataclasses.replace(WC, reach=dist)
+    assert first_unreachable(wc, tool, q, aw, np.array([[0.0, 0.0], [0.0, 0.25]]), swing=0.0) is None
+    wc = dataclasses.replace(WC, reach=float(np.nextafter(dist, 0.0)))
+    assert first_unreachable(wc, tool, q, aw, np.array([[0.0, 0.0], [0.0, 0.25]]), swing=0.0)[1] == pytest.approx(aw1)
