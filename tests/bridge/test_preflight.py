@@ -326,3 +326,9 @@ def test_recovery_advice_for_each_fault(message, start, end):
     assert advice.startswith(start), advice
     assert advice.endswith(end), advice
     assert "`rockwalk run`" in advice
+
+
+def test_recovery_advice_protective_stop_says_how_to_release_it():
+    advice = pf.recovery_advice("ProtectiveStop: the arm touched something")
+    assert ("find what the arm touched, clear the cell, then on the teach pendant (or the dashboard: `unlock "
+            "protective stop`) release the stop; start `rockwalk run` again (it uploads its program anew)") in advice
