@@ -332,3 +332,53 @@ def test_recovery_advice_protective_stop_says_how_to_release_it():
     advice = pf.recovery_advice("ProtectiveStop: the arm touched something")
     assert ("find what the arm touched, clear the cell, then on the teach pendant (or the dashboard: `unlock "
             "protective stop`) release the stop; start `rockwalk run` again (it uploads its program anew)") in advice
+
+
+def test_premotion_checks_walk_the_prediction_s_path(setup):
+    # the prediction's path, not the straight guess from the step count, is checked: one out of reach is refused
+    # although the gait's 40 steps straight ahead would fit
+    cfg, ccfg, q = setup
+    long = SimpleNamespace(waypoints=[[0.0, 0.0, 0.0], [0.5, 0.05, 0.0], [1.5, 0.0, 0.0]], displacement=1.5)
+    with pytest.raises(pf.LiveRunRefused) as e:
+        _run(setup, prediction=long, q_start=q)
+    assert e.value.flag == f"--steps {ccfg.gait.steps}"
+    assert "the walk (about 1.50 m) leaves the arm's reach" in str(e.value)
+
+
+@pytest.mark.parametrize("message, flag, why", [
+    ("boom", "--steps", "boom"),  # another ValueError of the check: under --steps, its whole message
+    ("bad value: 3", "--steps", "3"),
+    ("--goal 1 2: out of reach", "--goal 1 2", "out of reach"),
+])
+def test_premotion_checks_name_the_flag_of_a_reachability_error(setup, monkeypatch, message, flag, why):
+    def refuse(*args):
+        raise ValueError(message)
+
+    monkeypatch.setattr(pf, "check_reachable", refuse)
+    with pytest.raises(pf.LiveRunRefused) as e:
+        _run(setup)
+    assert e.value.flag == flag and str(e.value) == f"{flag}: {why}"
+
+
+def test_check_reachable_starts_from_the_workcell_arm_s_forward_kinematics(setup):
+    import dataclasses
+
+    from twin.control.workspace import first_unreachable
+    from twin.model import ur10, ur10_fast
+
+    cfg, ccfg, q = setup
+    gait = cfg.gait.with_(goal=(3.0, 0.0))
+    got = {}
+    for arm, params in (("ur10", ur10.UR10), ("ur10e", ur10.UR10E)):
+        c = dataclasses.replace(ccfg, workcell=dataclasses.replace(ccfg.workcell, arm=arm))
+        with pytest.raises(ValueError) as e:
+            pf.check_reachable(c, q, gait, None)
+        # the same check by hand: the apex where this arm's FK puts the cage at q
+        tool = ur10_fast.fk(q, params)
+        t_wb = c.workcell.world_from_base()
+        apex = t_wb[:3, :3] @ (tool[:3, :3] @ np.asarray(c.workcell.tcp_offset) + tool[:3, 3]) + t_wb[:3, 3]
+        s, at, why = first_unreachable(c.workcell, tool, q, apex, np.array(gait.goal))
+        assert str(e.value) == (f"--goal 3 0: out of the arm's reach: {s:.2f} m along the way the apex would be at "
+                                f"({at[0]:.2f}, {at[1]:.2f}) m: {why}"), arm
+        got[arm] = str(e.value)
+    assert got["ur10"] != got["ur10e"]
