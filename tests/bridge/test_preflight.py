@@ -382,3 +382,48 @@ def test_check_reachable_starts_from_the_workcell_arm_s_forward_kinematics(setup
                                 f"({at[0]:.2f}, {at[1]:.2f}) m: {why}"), arm
         got[arm] = str(e.value)
     assert got["ur10"] != got["ur10e"]
+
+
+def test_check_reachable_a_prediction_path_anchored_at_the_apex(setup):
+    # the prediction's waypoints are moved so that its first one is the arm's apex: where they were computed
+    # does not matter, the walk from the apex does (the start apex is at x = -0.22 m, the edge along +x near 0.88)
+    cfg, ccfg, q = setup
+    far_away = SimpleNamespace(waypoints=[[5.0, 5.0, 1.26], [5.45, 5.0, 1.26], [5.9, 5.0, 1.26]], displacement=0.9)
+    pf.check_reachable(ccfg, q, cfg.gait, far_away)  # ends at x = 0.68: inside
+    farther = SimpleNamespace(waypoints=[[5.0, 5.0, 1.26], [5.6, 5.0, 1.26], [6.2, 5.0, 1.26]], displacement=1.2)
+    with pytest.raises(ValueError, match=r"^--steps 40: the walk \(about 1.20 m\)"):
+        pf.check_reachable(ccfg, q, cfg.gait, farther)  # ends at x = 0.98: outside
+    # two waypoints are a path already
+    two = SimpleNamespace(waypoints=[[0.0, 0.0, 0.0], [1.2, 0.0, 0.0]], displacement=1.2)
+    with pytest.raises(ValueError, match=r"^--steps 40: the walk .* leaves the arm's reach after about 1.20 m"):
+        pf.check_reachable(ccfg, q, cfg.gait, two)
+
+
+def test_check_reachable_reports_the_walk_s_length_along_its_pairs(setup):
+    # a zigzag: the length is counted from pair to pair (waypoints 0, 2, 4), not along the zigzag
+    cfg, ccfg, q = setup
+    zigzag = SimpleNamespace(waypoints=[[0.0, 0.0, 0.0], [0.5, 0.05, 0.0], [1.0, 0.0, 0.0], [1.5, 0.05, 0.0],
+                                        [2.0, 0.0, 0.0]], displacement=2.0)
+    with pytest.raises(ValueError, match=r"^--steps 40: the walk \(about 2.00 m\) leaves the arm's reach"):
+        pf.check_reachable(ccfg, q, cfg.gait, zigzag)
+
+
+def test_check_reachable_a_turning_walk_turns_once_a_pair(setup):
+    # without a prediction: 16 mm a step, the gait's turn once every two steps' length
+    from twin.control.workspace import expected_path, first_unreachable
+    from twin.model import ur10, ur10_fast
+
+    cfg, ccfg, q = setup
+    gait = cfg.gait.with_(steps=200, turn_per_pair=0.05)
+    with pytest.raises(ValueError) as e:
+        pf.check_reachable(ccfg, q, gait, None)
+    tool = ur10_fast.fk(q, ur10.UR10)
+    w = ccfg.workcell
+    t_wb = w.world_from_base()
+    apex = t_wb[:3, :3] @ (tool[:3, :3] @ np.asarray(w.tcp_offset) + tool[:3, 3]) + t_wb[:3, 3]
+    path = expected_path(apex[:2], gait.heading, 3.2, 0.05, 0.032)
+    s, at, why = first_unreachable(w, tool, q, apex, path)
+    assert str(e.value).startswith(f"--steps 200: the walk (about 3.20 m) leaves the arm's reach after about {s:.2f} m, "
+                                   f"at ({at[0]:.2f}, {at[1]:.2f}) m ({why})")
+    straight = expected_path(apex[:2], gait.heading, 3.2, 0.05, 0.03)  # the default pair length would differ
+    assert first_unreachable(w, tool, q, apex, straight)[0] != s
