@@ -156,6 +156,11 @@ def test_premotion_checks_name_a_robot_not_on_loopback_and_an_unknown_mode(setup
     out, lines = _run(setup, robot=_robot(q, version=None))
     assert out["controller_version"] == ""
     assert lines[1].startswith("  controller ?, 125 Hz")
+    robot = _robot(q, period=0.0025)  # 2.5 ms: rounded to even
+    robot.filter.config = SafetyConfig(watchdog_timeout=0.0025)
+    _, lines = _run(setup, robot=robot)
+    assert lines[1].startswith("  controller 3.15.8, 400 Hz (period 2 ms);")
+    assert "stop 4 rad/s^2, host watchdog 2 ms;" in lines[2]
 
 
 @pytest.mark.parametrize("state, names", [
@@ -267,8 +272,10 @@ def test_check_caps_both_sides():
     assert e.value.flag == "--tcp-speed-max"
     assert "declares a TCP speed up to 0.75 m/s; the safety filter allows 0.75 m/s" in str(e.value)
     assert "raise it with --tcp-speed-max 0.75" in str(e.value)
-    # a rounding error's worth over the cap is not a refusal
+    # a rounding error's worth over the cap is not a refusal (up to 1e-12, that included)
     pf.check_caps(g, 0.375 - 1e-13, 0.75 - 1e-13)
+    assert (0.375 - 1e-12) + 1e-12 == 0.375 and (0.75 - 1e-12) + 1e-12 == 0.75
+    pf.check_caps(g, 0.375 - 1e-12, 0.75 - 1e-12)
 
 
 # ---- the reachability check ------------------------------------------------------------------------------------
@@ -300,20 +307,123 @@ def test_check_reachable_heading_walk_goal_and_prediction(setup):
 
 
 # ---- after a fault ---------------------------------------------------------------------------------------------
-@pytest.mark.parametrize("message, start", [
-    ("ProtectiveStop: PROTECTIVE stop (safety mode 3)", "protective stop: find what the arm touched"),
-    ("the protective stop after the link was lost", "protective stop: "),
-    ("Emergency stop pressed", "emergency stop: release the button"),
-    ("LinkLost: no RTDE package for 0.1 s", "the RTDE link dropped"),
-    ("no Package came", "the RTDE link dropped"),
-    ("the controller Closed The Connection", "the RTDE link dropped"),
-    ("NotRunning: the program stopped: Stale commands", "the servo program stopped the arm"),
-    ("program FAULT 3", "the servo program stopped the arm"),
-    ("WatchdogTripped: host watchdog", "the host watchdog stopped the arm"),
-    ("RobotTimeout: something else", "check the robot's state on the pendant"),
+@pytest.mark.parametrize("message, start, end", [
+    ("ProtectiveStop: PROTECTIVE stop (safety mode 3)", "protective stop: find what the arm touched", "anew)"),
+    ("the protective stop after the link was lost", "protective stop: ", "anew)"),
+    ("Emergency stop pressed", "emergency stop: release the button", "again"),
+    ("LinkLost: nothing for 0.1 s", "the RTDE link dropped", "again"),
+    ("the Link is down", "the RTDE link dropped", "again"),
+    ("no Package came", "the RTDE link dropped", "again"),
+    ("the controller Closed The Connection", "the RTDE link dropped", "again"),
+    ("NotRunning: the program stopped: Stale commands", "the servo program stopped the arm",
+     "again on a less loaded machine"),
+    ("program FAULT 3", "the servo program stopped the arm", "again on a less loaded machine"),
+    ("WatchdogTripped: host watchdog", "the host watchdog stopped the arm", "again"),
+    ("RobotTimeout: something else", "check the robot's state on the pendant", "again"),
 ])
-def test_recovery_advice_for_each_fault(message, start):
+def test_recovery_advice_for_each_fault(message, start, end):
     advice = pf.recovery_advice(message)
     assert advice.startswith(start), advice
-    assert advice.endswith("again") or advice.endswith("anew)") or "again on a less loaded machine" in advice
+    assert advice.endswith(end), advice
     assert "`rockwalk run`" in advice
+
+
+def test_recovery_advice_protective_stop_says_how_to_release_it():
+    advice = pf.recovery_advice("ProtectiveStop: the arm touched something")
+    assert ("find what the arm touched, clear the cell, then on the teach pendant (or the dashboard: `unlock "
+            "protective stop`) release the stop; start `rockwalk run` again (it uploads its program anew)") in advice
+
+
+def test_premotion_checks_walk_the_prediction_s_path(setup):
+    # the prediction's path, not the straight guess from the step count, is checked: one out of reach is refused
+    # although the gait's 40 steps straight ahead would fit
+    cfg, ccfg, q = setup
+    long = SimpleNamespace(waypoints=[[0.0, 0.0, 0.0], [0.5, 0.05, 0.0], [1.5, 0.0, 0.0]], displacement=1.5)
+    with pytest.raises(pf.LiveRunRefused) as e:
+        _run(setup, prediction=long, q_start=q)
+    assert e.value.flag == f"--steps {ccfg.gait.steps}"
+    assert "the walk (about 1.50 m) leaves the arm's reach" in str(e.value)
+
+
+@pytest.mark.parametrize("message, flag, why", [
+    ("boom", "--steps", "boom"),  # another ValueError of the check: under --steps, its whole message
+    ("bad value: 3", "--steps", "3"),
+    ("--goal 1 2: out of reach", "--goal 1 2", "out of reach"),
+])
+def test_premotion_checks_name_the_flag_of_a_reachability_error(setup, monkeypatch, message, flag, why):
+    def refuse(*args):
+        raise ValueError(message)
+
+    monkeypatch.setattr(pf, "check_reachable", refuse)
+    with pytest.raises(pf.LiveRunRefused) as e:
+        _run(setup)
+    assert e.value.flag == flag and str(e.value) == f"{flag}: {why}"
+
+
+def test_check_reachable_starts_from_the_workcell_arm_s_forward_kinematics(setup):
+    import dataclasses
+
+    from twin.control.workspace import first_unreachable
+    from twin.model import ur10, ur10_fast
+
+    cfg, ccfg, q = setup
+    gait = cfg.gait.with_(goal=(3.0, 0.0))
+    got = {}
+    for arm, params in (("ur10", ur10.UR10), ("ur10e", ur10.UR10E)):
+        c = dataclasses.replace(ccfg, workcell=dataclasses.replace(ccfg.workcell, arm=arm))
+        with pytest.raises(ValueError) as e:
+            pf.check_reachable(c, q, gait, None)
+        # the same check by hand: the apex where this arm's FK puts the cage at q
+        tool = ur10_fast.fk(q, params)
+        t_wb = c.workcell.world_from_base()
+        apex = t_wb[:3, :3] @ (tool[:3, :3] @ np.asarray(c.workcell.tcp_offset) + tool[:3, 3]) + t_wb[:3, 3]
+        s, at, why = first_unreachable(c.workcell, tool, q, apex, np.array(gait.goal))
+        assert str(e.value) == (f"--goal 3 0: out of the arm's reach: {s:.2f} m along the way the apex would be at "
+                                f"({at[0]:.2f}, {at[1]:.2f}) m: {why}"), arm
+        got[arm] = str(e.value)
+    assert got["ur10"] != got["ur10e"]
+
+
+def test_check_reachable_a_prediction_path_anchored_at_the_apex(setup):
+    # the prediction's waypoints are moved so that its first one is the arm's apex: where they were computed
+    # does not matter, the walk from the apex does (the start apex is at x = -0.22 m, the edge along +x near 0.88)
+    cfg, ccfg, q = setup
+    far_away = SimpleNamespace(waypoints=[[5.0, 5.0, 1.26], [5.45, 5.0, 1.26], [5.9, 5.0, 1.26]], displacement=0.9)
+    pf.check_reachable(ccfg, q, cfg.gait, far_away)  # ends at x = 0.68: inside
+    farther = SimpleNamespace(waypoints=[[5.0, 5.0, 1.26], [5.6, 5.0, 1.26], [6.2, 5.0, 1.26]], displacement=1.2)
+    with pytest.raises(ValueError, match=r"^--steps 40: the walk \(about 1.20 m\)"):
+        pf.check_reachable(ccfg, q, cfg.gait, farther)  # ends at x = 0.98: outside
+    # two waypoints are a path already
+    two = SimpleNamespace(waypoints=[[0.0, 0.0, 0.0], [1.2, 0.0, 0.0]], displacement=1.2)
+    with pytest.raises(ValueError, match=r"^--steps 40: the walk .* leaves the arm's reach after about 1.20 m"):
+        pf.check_reachable(ccfg, q, cfg.gait, two)
+
+
+def test_check_reachable_reports_the_walk_s_length_along_its_pairs(setup):
+    # a zigzag: the length is counted from pair to pair (waypoints 0, 2, 4), not along the zigzag
+    cfg, ccfg, q = setup
+    zigzag = SimpleNamespace(waypoints=[[0.0, 0.0, 0.0], [0.5, 0.05, 0.0], [1.0, 0.0, 0.0], [1.5, 0.05, 0.0],
+                                        [2.0, 0.0, 0.0]], displacement=2.0)
+    with pytest.raises(ValueError, match=r"^--steps 40: the walk \(about 2.00 m\) leaves the arm's reach"):
+        pf.check_reachable(ccfg, q, cfg.gait, zigzag)
+
+
+def test_check_reachable_a_turning_walk_turns_once_a_pair(setup):
+    # without a prediction: 16 mm a step, the gait's turn once every two steps' length
+    from twin.control.workspace import expected_path, first_unreachable
+    from twin.model import ur10, ur10_fast
+
+    cfg, ccfg, q = setup
+    gait = cfg.gait.with_(steps=200, turn_per_pair=0.05)
+    with pytest.raises(ValueError) as e:
+        pf.check_reachable(ccfg, q, gait, None)
+    tool = ur10_fast.fk(q, ur10.UR10)
+    w = ccfg.workcell
+    t_wb = w.world_from_base()
+    apex = t_wb[:3, :3] @ (tool[:3, :3] @ np.asarray(w.tcp_offset) + tool[:3, 3]) + t_wb[:3, 3]
+    path = expected_path(apex[:2], gait.heading, 3.2, 0.05, 0.032)
+    s, at, why = first_unreachable(w, tool, q, apex, path)
+    assert str(e.value).startswith(f"--steps 200: the walk (about 3.20 m) leaves the arm's reach after about {s:.2f} m, "
+                                   f"at ({at[0]:.2f}, {at[1]:.2f}) m ({why})")
+    straight = expected_path(apex[:2], gait.heading, 3.2, 0.05, 0.03)  # the default pair length would differ
+    assert first_unreachable(w, tool, q, apex, straight)[0] != s
