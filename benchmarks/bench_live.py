@@ -2,7 +2,8 @@
 twin as the bench: the UR10 over RTDE on 127.0.x.y, the scene's simulated BNO055 streamed as $RWIMU over TCP or a
 pty), and `rockwalk run`'s library (bridge.live_run.run_live) in this one, over real sockets, in real time.
 
-    PYTHONPATH=. python benchmarks/bench_live.py --rate 125 --steps 20 [--pty] [--busy 2] [--dry-run-first]
+    PYTHONPATH=. python benchmarks/bench_live.py --rate 125 --steps 20 [--gait G] [--start-xy X Y] [--pty] [--busy 2]
+        [--dry-run-first]
 
 Figures printed:
   walk        steps, why it stopped, A' displacement as the controller tracks it (the arm's hole), speed, the
@@ -80,6 +81,8 @@ def main(argv=None) -> int:
     ap.add_argument("--rate", type=int, choices=(125, 500), default=125)
     ap.add_argument("--steps", type=int, default=20)
     ap.add_argument("--gait", default="default")
+    ap.add_argument("--start-xy", type=float, nargs=2, default=None, metavar=("X", "Y"),
+                    help="A' at the start (world, m; default: the dry run's)")
     ap.add_argument("--pty", action="store_true", help="the IMU over a pty (default: socket:// over TCP)")
     ap.add_argument("--busy", type=int, default=0, help="spinning processes during the run")
     ap.add_argument("--imu-timeout", type=float, default=None, help="s (default the supervisor's 0.03)")
@@ -103,11 +106,13 @@ def main(argv=None) -> int:
     busy = [subprocess.Popen([sys.executable, "-c", "while True: pass"]) for _ in range(a.busy)]
     emu = None
     try:
+        start = ["--start-xy", *(f"{x:g}" for x in a.start_xy)] if a.start_xy else []
         emu = EmulatorProcess(host, "--hand", *imu_flags, "--controller-version", version, "--gait", a.gait,
-                              "--steps", str(a.steps), "--truth", str(truth), workdir=work)
+                              "--steps", str(a.steps), "--truth", str(truth), *start, workdir=work)
         gait = load_gait(a.gait).with_(steps=a.steps)
         cfg = LiveRunConfig(gait=gait, robot=host, imu=emu.imu_url, imu_timeout=a.imu_timeout,
-                            dry_run_first=a.dry_run_first, relaxed_watchdogs=a.relaxed_watchdogs)
+                            dry_run_first=a.dry_run_first, relaxed_watchdogs=a.relaxed_watchdogs,
+                            start_xy=tuple(a.start_xy) if a.start_xy else None)
         t0 = time.monotonic()
         res = run_live(cfg, out, report=lambda line: print("  | " + line, flush=True), confirm=lambda q: True,
                        plots=False)

@@ -172,7 +172,7 @@ class ResultStore:
 
     def attempt(self, spec: RunSpec, number: int, row: dict) -> None:
         rec = {"run_id": spec.run_id, "attempt": number, "digest": spec.digest,
-               **{k: row.get(k) for k in ("status", "message", "wall_s", "worker")}}
+               **{k: row.get(k) for k in ("status", "message", "wall_s", "cpu_s", "worker")}}
         self._attempts.write(json.dumps(rec, default=str) + "\n")
         self._attempts.flush()
         os.fsync(self._attempts.fileno())

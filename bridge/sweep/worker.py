@@ -129,8 +129,16 @@ def main(argv=None) -> int:
 def run_isolated(spec_dict: dict, timeout: float, run_dir: str | None = None) -> dict:
     """Run a spec in a child process with a wall-time limit (see the module docstring); the row, with `status`
     one of STATUSES, never raises for a failure of the run itself."""
+    import resource
+
     t0 = time.perf_counter()
+    ru0 = resource.getrusage(resource.RUSAGE_CHILDREN)
     host = socket.gethostname()
+
+    def cpu() -> float:  # the child's CPU time (user + system, s): this worker waits for one child at a time
+        ru = resource.getrusage(resource.RUSAGE_CHILDREN)
+        return (ru.ru_utime - ru0.ru_utime) + (ru.ru_stime - ru0.ru_stime)
+
     with tempfile.TemporaryDirectory(prefix="rockwalk-run-") as tmp:
         spec_file, result_file = Path(tmp) / "spec.json", Path(tmp) / "result.json"
         spec_file.write_text(json.dumps(spec_dict))
@@ -150,7 +158,7 @@ def run_isolated(spec_dict: dict, timeout: float, run_dir: str | None = None) ->
                 proc.kill()
                 proc.wait()
                 return {"status": "hung", "message": f"no result within {timeout:g} s of wall time (killed)",
-                        "wall_s": time.perf_counter() - t0, "worker": f"{host}:{proc.pid}"}
+                        "wall_s": time.perf_counter() - t0, "cpu_s": cpu(), "worker": f"{host}:{proc.pid}"}
             except BaseException:  # the task was cancelled or the worker is closing: take the run down with it
                 proc.kill()
                 proc.wait()
@@ -159,8 +167,8 @@ def run_isolated(spec_dict: dict, timeout: float, run_dir: str | None = None) ->
             tail = err_file.read_text(errors="replace").strip().splitlines()
             last = next((ln for ln in reversed(tail) if ln.strip()), f"exit code {rc}")
             return {"status": "failed", "message": f"exit code {rc}: {last.strip()[:300]}",
-                    "wall_s": time.perf_counter() - t0, "worker": f"{host}:{proc.pid}"}
-        return json.loads(result_file.read_text())
+                    "wall_s": time.perf_counter() - t0, "cpu_s": cpu(), "worker": f"{host}:{proc.pid}"}
+        return dict(json.loads(result_file.read_text()), cpu_s=cpu())
 
 
 if __name__ == "__main__":
