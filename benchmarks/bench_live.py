@@ -81,6 +81,10 @@ def main(argv=None) -> int:
     ap.add_argument("--rate", type=int, choices=(125, 500), default=125)
     ap.add_argument("--steps", type=int, default=20)
     ap.add_argument("--gait", default="default")
+    ap.add_argument("--speed-fraction", type=float, default=None,
+                    help="the safety filter's joint caps (rockwalk run's flag; default its 0.25): a gait declaring more "
+                         "is refused")
+    ap.add_argument("--tcp-speed-max", type=float, default=None, help="the safety filter's TCP cap, m/s (default 0.5)")
     ap.add_argument("--start-xy", type=float, nargs=2, default=None, metavar=("X", "Y"),
                     help="A' at the start (world, m; default: the dry run's)")
     ap.add_argument("--pty", action="store_true", help="the IMU over a pty (default: socket:// over TCP)")
@@ -112,7 +116,8 @@ def main(argv=None) -> int:
         gait = load_gait(a.gait).with_(steps=a.steps)
         cfg = LiveRunConfig(gait=gait, robot=host, imu=emu.imu_url, imu_timeout=a.imu_timeout,
                             dry_run_first=a.dry_run_first, relaxed_watchdogs=a.relaxed_watchdogs,
-                            start_xy=tuple(a.start_xy) if a.start_xy else None)
+                            start_xy=tuple(a.start_xy) if a.start_xy else None, speed_fraction=a.speed_fraction,
+                            tcp_speed_max=a.tcp_speed_max)
         t0 = time.monotonic()
         res = run_live(cfg, out, report=lambda line: print("  | " + line, flush=True), confirm=lambda q: True,
                        plots=False)

@@ -97,6 +97,8 @@ def execute(spec: RunSpec, run_dir: str | Path | None = None) -> dict:
 
 def _watch_parent() -> None:
     parent = os.getppid()
+    if parent == 1:  # started as the worker that asked for it went away: already an orphan, nobody will read it
+        os._exit(3)
 
     def loop():
         while True:
