@@ -45,9 +45,11 @@ def test_row1_walk_holds_the_amplitude(row1):
     assert abs(s["zero_timing_ms_mean"]) < 15 and s["zero_timing_ms_sd"] < 15
 
 
-@pytest.mark.xfail(strict=True, reason="known gap (docs/gait.md, limits): at the same true amplitude the twin's "
-                                       "steps are 12-15 % shorter than the 3D model's (row 1, 16 steps: 0.228 m "
-                                       "walked, 0.263 m predicted)")
+@pytest.mark.xfail(strict=True, reason="known gap (docs/gait.md, limits; benchmarks/bench_prediction_gap.py): "
+                                       "the rod's play in the cage's ring (the pivot 6.5 mm off the true contact "
+                                       "sideways) and its slide along the ring (the tilt drifts), which the "
+                                       "reduced model cannot carry (row 1, 16 steps: 0.232 m walked, 0.260 m "
+                                       "predicted, -10.7 %)")
 def test_row1_walk_matches_the_prediction(row1):
     """The issue's target: the walk within 10 % of the 3D model's prediction of the same controller."""
     s = row1[0].summary
