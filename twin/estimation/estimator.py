@@ -107,7 +107,11 @@ class EstimatorConfig:
     gyro_scale_sd: float = 0.02  # relative: gyro sd per axis that grows with the rate, gyro_scale_sd x |omega| (the
     #                              datasheet's +-1 % scale-factor tolerance and the mount calibration's error tilt
     #                              the measured axis by that much; not modelled, the filter would take them for tilt)
-    accel_noise: float = 0.05  # rad/s^2/sqrt(Hz): white phi_ddot model error (continuous spectral density sqrt)
+    accel_noise: float | None = None  # rad/s^2/sqrt(Hz): white phi_ddot model error (continuous spectral density
+    #                              sqrt); None: 0.01 with `adapt`, 0.05 without. 0.05 (the first value) let phi_dot
+    #                              follow the last few gyro samples, each read 0-10 ms late (the random age): the
+    #                              zero-velocity timing scattered by 2-4 ms (issue 11's grid); with the stiffness and
+    #                              damping learnt the model is good to well under 0.01; a fixed model is not
     tilt_noise: float = math.radians(0.2)  # rad/sqrt(s): random walk of theta off the rolling coupling
     tilt_anchor_tau: float = 10.0  # s: theta relaxes towards the closed-form tilt(phi, hee) with this time constant
     #                              (the rim on the floor, the apex held at hee: theta is a function of phi); 0: theta
@@ -146,7 +150,7 @@ class EstimatorConfig:
     sigma_kappa: float = 0.0
 
     def __post_init__(self):
-        for name in ("ab", "hee", "angle_noise", "gyro_noise", "accel_noise", "rate_dev_tau", "bias_sd0", "tilt_error_tau",
+        for name in ("ab", "hee", "angle_noise", "gyro_noise", "rate_dev_tau", "bias_sd0", "tilt_error_tau",
                      "fusion_tau", "fusion_leak",
                      "gate_angles", "gate_gyro", "max_gap", "max_substep", "table_step", "table_range",
                      "sigma_alpha"):
@@ -162,6 +166,9 @@ class EstimatorConfig:
             v = getattr(self, name)
             if not (isinstance(v, (int, float)) and math.isfinite(v) and v >= 0):
                 raise ValueError(f"estimator {name} must be a non-negative number, got {v!r}")
+        v = self.accel_noise
+        if v is not None and not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
+            raise ValueError(f"estimator accel_noise must be a positive number (or unset), got {v!r}")
         if not (isinstance(self.max_rejects, int) and self.max_rejects > 0):
             raise ValueError(f"estimator max_rejects must be a positive integer, got {self.max_rejects!r}")
         if self.hee >= self.ab:
@@ -280,6 +287,8 @@ class RockingEstimator:
         if cfg.adapt:
             self.ik, self.ic, n = n, n + 1, n + 2
         self.nx = n
+        # the phi_ddot model error: learnt stiffness and damping leave little (EstimatorConfig.accel_noise)
+        self.accel_noise = cfg.accel_noise if cfg.accel_noise is not None else (0.01 if cfg.adapt else 0.05)
         pts = _BatchSigmaPoints(self.nx, cfg.sigma_alpha, cfg.sigma_beta, cfg.sigma_kappa)
         self.ukf = _BatchUKF(self.nx, NZ, 0.01, None, None, pts)
         self.ukf.fx_batch = self._fx
@@ -459,7 +468,7 @@ class RockingEstimator:
     def _Q(self, dt):
         cfg = self.config
         q = np.zeros((self.nx, self.nx))
-        qa = (cfg.accel_noise_moving if self._moving else cfg.accel_noise) ** 2
+        qa = (cfg.accel_noise_moving if self._moving else self.accel_noise) ** 2
         q[0, 0] = qa * dt ** 3 / 3
         q[0, 1] = q[1, 0] = qa * dt ** 2 / 2
         q[1, 1] = qa * dt
