@@ -332,28 +332,26 @@ class _ProgressLog:
             self.shadow.event(kind, t, **data)
 
 
-def _start_shadow(cfg: LiveRunConfig, out: Path, start_xy, report):
-    """The shadow twin's process (twin.experiments.shadow.ShadowFeed), started and ready before the robot's
-    connection (its start-up would otherwise starve the RTDE keepalive); None if it did not start."""
-    from bridge.rtde.backend import period_for_version
-    from bridge.rtde.client import RtdeClient
+def _start_shadow(cfg: LiveRunConfig, out: Path, start_xy):
+    """The shadow twin's process (twin.experiments.shadow.ShadowFeed), spawned before the robot's connection (its
+    imports then overlap the connection and the checks); `_shadow_ready` gives it the period."""
     from twin.experiments.shadow import ShadowFeed
 
-    probe = RtdeClient(cfg.robot, port=cfg.rtde_port, timeout=cfg.rtde_timeout)
-    try:
-        period = period_for_version(probe.controller_version)
-    finally:
-        probe.close()
     out.mkdir(exist_ok=True)
+    return ShadowFeed(out / "shadow.csv", gait=cfg.gait, start_xy=start_xy, lag_limit=cfg.shadow_lag_limit)
+
+
+def _shadow_ready(feed, period: float, report, timeout: float = 60.0):
+    """Start the shadow's session at the robot's period and wait for it (a blocking wait on its queue: the RTDE
+    keepalive thread runs meanwhile, nothing streams yet); None, the process ended, if it is not ready."""
     w0 = time.monotonic()
-    feed = ShadowFeed(out / "shadow.csv", gait=cfg.gait, start_xy=start_xy, period=period,
-                      lag_limit=cfg.shadow_lag_limit)
-    if not feed.wait_ready(60.0):
+    feed.start(period)
+    if not feed.wait_ready(timeout):
         report(f"shadow twin: not ready after {time.monotonic() - w0:.0f} s, running without it")
         feed.close(timeout=5.0)
         return None
-    report(f"shadow twin: ready in {time.monotonic() - w0:.1f} s (its own process, shadow.csv; off by itself if "
-           f"it falls {cfg.shadow_lag_limit:g} s behind)")
+    report(f"shadow twin: ready (its own process; shadow.csv; it switches itself off if it falls "
+           f"{feed.lag_limit:g} s behind)")
     return feed
 
 
@@ -456,13 +454,15 @@ def run_live(cfg: LiveRunConfig, out: str | Path, *, report: Callable[[str], Non
         ds = dry.summary
         report(f"  dry run: {ds['steps']} steps, {ds['displacement_m']:.3f} m in {ds['duration_s']:.1f} s "
                f"({ds['speed_cm_s']:.2f} cm/s), stopped because {ds['stopped_because']}")
-    shadow = _start_shadow(cfg, out, start_xy, report) if cfg.shadow else None
+    shadow = _start_shadow(cfg, out, start_xy) if cfg.shadow else None
     try:
         robot, imu = connect(cfg, ccfg, safety)
     except BaseException:
         if shadow is not None:
             shadow.close(timeout=5.0)
         raise
+    if shadow is not None:
+        shadow = _shadow_ready(shadow, robot.period, report)
     if on_connected is not None:
         on_connected(robot, imu)
     writer = None

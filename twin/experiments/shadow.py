@@ -18,8 +18,10 @@ Three layers:
                    median of est_phi so far; the gait's lean while the estimator has none), A' where the run
                    started; a swing-up at the first row, upright.
     ShadowFeed     the session in its own process (multiprocessing, spawn; niced by 10), so it never takes the
-                   controller's time: the live run's log hands it each row and event (a queue put: a few
-                   microseconds) and polls it, without blocking, for its one message "switched off".
+                   controller's time: the live run's log hands it each row and event (a queue put: tens of
+                   microseconds) and polls it, without blocking, for its one message "switched off". It is
+                   spawned before the robot's connection (its imports overlap the connection) and given the
+                   control period once connected (`start`).
 
 Keeping up: the shadow's lag is the time from a row's hand-over (the controller logged it) to the shadow having
 taken it in (its state for that row computed; during a hold, the row queued HOLD_LOOKBACK behind), measured in
@@ -236,6 +238,10 @@ class ShadowSession:
 
 
 # ---- its own process ----------------------------------------------------------------------------------------
+class _Ended(Exception):
+    """The feed ended before it started the session."""
+
+
 def _serve(inbox, outbox, path: str, kwargs: dict, lag_limit: float, nice: int) -> None:
     """The shadow process: rows and events from `inbox` into a ShadowSession, its rows into shadow.csv at `path`;
     ("off", ...) and at the end ("summary", {...}) into `outbox`."""
@@ -262,6 +268,12 @@ def _serve(inbox, outbox, path: str, kwargs: dict, lag_limit: float, nice: int) 
         w = csv.writer(fh)
         w.writerow(FILE_COLUMNS)
         try:
+            while kwargs.get("period") is None:  # the live run knows the period once connected: ShadowFeed.start
+                msg = inbox.get()
+                if msg[0] == "end":
+                    raise _Ended
+                if msg[0] == "start":
+                    kwargs = {**kwargs, "period": float(msg[1])}
             session = ShadowSession(**kwargs)
             outbox.put(("ready", time.monotonic()))
             while True:
@@ -302,6 +314,8 @@ def _serve(inbox, outbox, path: str, kwargs: dict, lag_limit: float, nice: int) 
                     off = {"t": float(t), "lag_s": float(lag), "lag_limit_s": lag_limit, "rows": rows}
                     outbox.put(("off", off))
                     session.close()
+        except _Ended:
+            state = "not started"
         except Exception as exc:  # the shadow must not take the run down: it says why and stops
             state, error = "failed", f"{type(exc).__name__}: {exc}"
             outbox.put(("off", {"t": math.nan, "error": error}))
@@ -329,7 +343,8 @@ class ShadowFeed:
     the run's log over without waiting; `poll()` returns the shadow's "switched off" message once (or None);
     `close()` ends it and returns its summary. `active` is False once it switched off."""
 
-    def __init__(self, path, *, gait: GaitConfig, start_xy, period: float, scene: SceneConfig | None = None,
+    def __init__(self, path, *, gait: GaitConfig, start_xy, period: float | None = None,
+                 scene: SceneConfig | None = None,
                  imu: SimImuConfig | None = None, world: WorldConfig | None = None, heading_source: str = "imu",
                  lag_limit: float = LAG_LIMIT, nice: int = 10):
         import multiprocessing as mp
@@ -338,15 +353,23 @@ class ShadowFeed:
             raise ValueError(f"shadow lag_limit must be > 0 s, got {lag_limit!r}")
         ctx = mp.get_context("spawn")
         self._in, self._out = ctx.Queue(), ctx.Queue()
-        kwargs = {"gait": gait, "start_xy": tuple(start_xy), "period": float(period), "scene": scene, "imu": imu,
+        kwargs = {"gait": gait, "start_xy": tuple(start_xy), "period": None if period is None else float(period),
+                  "scene": scene, "imu": imu,
                   "world": world, "heading_source": heading_source}
         self.proc = ctx.Process(target=_serve, args=(self._in, self._out, str(path), kwargs, float(lag_limit),
                                                      int(nice)), name="rockwalk-shadow", daemon=True)
         self.proc.start()
+        self.lag_limit = float(lag_limit)
         self.active = True
         self.off: dict | None = None
         self.summary: dict | None = None
         self._polls = 0
+
+    def start(self, period: float) -> None:
+        """The control period, for a feed made without one (its process waits for it before its session)."""
+        if not (math.isfinite(period) and period > 0):
+            raise ValueError(f"shadow period must be > 0 s, got {period!r}")
+        self._in.put(("start", float(period)))
 
     def wait_ready(self, timeout: float) -> bool:
         """Wait (before the run: this one blocks) until the shadow process has started its session."""
