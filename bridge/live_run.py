@@ -334,23 +334,21 @@ class _ProgressLog:
 
 def _start_shadow(cfg: LiveRunConfig, out: Path, start_xy):
     """The shadow twin's process (twin.experiments.shadow.ShadowFeed), spawned before the robot's connection (its
-    imports then overlap the connection and the checks); `_shadow_ready` gives it the period."""
+    imports then overlap the connection); it starts its session (and shadow.csv) when the controller starts."""
     from twin.experiments.shadow import ShadowFeed
 
-    out.mkdir(exist_ok=True)
     return ShadowFeed(out / "shadow.csv", gait=cfg.gait, start_xy=start_xy, lag_limit=cfg.shadow_lag_limit)
 
 
-def _shadow_ready(feed, period: float, report, timeout: float = 60.0):
-    """Start the shadow's session at the robot's period and wait for it (a blocking wait on its queue: the RTDE
+def _shadow_ready(feed, report, timeout: float = 60.0):
+    """Wait until the shadow's process has imported what it needs (a blocking wait on its queue: the RTDE
     keepalive thread runs meanwhile, nothing streams yet); None, the process ended, if it is not ready."""
     w0 = time.monotonic()
-    feed.start(period)
     if not feed.wait_ready(timeout):
         report(f"shadow twin: not ready after {time.monotonic() - w0:.0f} s, running without it")
         feed.close(timeout=5.0)
         return None
-    report(f"shadow twin: ready (its own process; shadow.csv; it switches itself off if it falls "
+    report(f"shadow twin: ready (its own process, shadow.csv; it switches itself off if it falls "
            f"{feed.lag_limit:g} s behind)")
     return feed
 
@@ -459,10 +457,10 @@ def run_live(cfg: LiveRunConfig, out: str | Path, *, report: Callable[[str], Non
         robot, imu = connect(cfg, ccfg, safety)
     except BaseException:
         if shadow is not None:
-            shadow.close(timeout=5.0)
+            shadow.abort()
         raise
     if shadow is not None:
-        shadow = _shadow_ready(shadow, robot.period, report)
+        shadow = _shadow_ready(shadow, report)
     if on_connected is not None:
         on_connected(robot, imu)
     writer = None
@@ -519,6 +517,8 @@ def run_live(cfg: LiveRunConfig, out: str | Path, *, report: Callable[[str], Non
 
             paper = paper_waypoints(gait, ConeKinematics(load_preset(ccfg.preset).geometry, gait.ab), start_xy)
         imu.drain()  # what came while checking and approaching is stale
+        if shadow is not None:
+            shadow.start(robot.period)
         ctl = RockWalkController(robot, imu, robot.clock, ccfg, log=_ProgressLog(writer, bar, shadow), mount=mount,
                                  paper_plan=paper)
         hold = ccfg.supervisor.release_timeout if gait.start == "hand" else 0.0

@@ -264,64 +264,69 @@ def _serve(inbox, outbox, path: str, kwargs: dict, lag_limit: float, nice: int) 
     rows = 0
     grace_until = -math.inf
     error = None
-    with open(path, "w", newline="") as fh:
+    fh = None
+    try:
+        import twin.sim.scene  # noqa: F401  (PyBullet: imported before "ready", while the run connects)
+
+        outbox.put(("ready", time.monotonic()))
+        while kwargs.get("period") is None:  # the live run knows the period once connected: ShadowFeed.start
+            msg = inbox.get()
+            if msg[0] == "end":
+                raise _Ended
+            if msg[0] == "start":
+                kwargs = {**kwargs, "period": float(msg[1])}
+        fh = open(path, "w", newline="")  # only once started: a run refused before it leaves no file
         w = csv.writer(fh)
         w.writerow(FILE_COLUMNS)
-        try:
-            while kwargs.get("period") is None:  # the live run knows the period once connected: ShadowFeed.start
-                msg = inbox.get()
-                if msg[0] == "end":
-                    raise _Ended
-                if msg[0] == "start":
-                    kwargs = {**kwargs, "period": float(msg[1])}
-            session = ShadowSession(**kwargs)
-            outbox.put(("ready", time.monotonic()))
-            while True:
-                try:
-                    msg = inbox.get(timeout=1.0)
-                except queue.Empty:
-                    if os.getppid() != parent:  # the live run is gone
-                        break
-                    continue
-                kind = msg[0]
-                if kind == "end":
+        session = ShadowSession(**kwargs)
+        while True:
+            try:
+                msg = inbox.get(timeout=1.0)
+            except queue.Empty:
+                if os.getppid() != parent:  # the live run is gone
                     break
-                if state != "on":
-                    continue
-                if kind == "event":
-                    session.event(msg[1], msg[2], msg[3])
-                    continue
-                _, t_sent, t, q, phase, est_phi = msg
-                fresh = session.twin is None
-                out = session.row(t, q, phase, est_phi)
-                if not out:
-                    continue
-                now = time.monotonic()
-                lag = now - t_sent  # the live row's (the last)
-                if len(out) > 1 or (fresh and session.twin is not None):  # a catch-up: the twin made, a release
-                    grace_until = now + CATCH_UP_GRACE
-                for r in out:
-                    w.writerow([r["t"], *(r[c] for c in COLUMNS), 1e3 * lag if r is out[-1] else math.nan])
-                    costs.append(r["shadow_cost_ms"])
-                rows += len(out)
-                lags.append(lag)
-                if rows % 100 < len(out):
-                    fh.flush()
-                if grace_until > now and inbox.empty():  # caught up: the rows queued meanwhile are in
-                    grace_until = now
-                if lag > lag_limit and now >= grace_until:
-                    state = "switched off"
-                    off = {"t": float(t), "lag_s": float(lag), "lag_limit_s": lag_limit, "rows": rows}
-                    outbox.put(("off", off))
-                    session.close()
-        except _Ended:
-            state = "not started"
-        except Exception as exc:  # the shadow must not take the run down: it says why and stops
-            state, error = "failed", f"{type(exc).__name__}: {exc}"
-            outbox.put(("off", {"t": math.nan, "error": error}))
-        finally:
-            if session is not None:
+                continue
+            kind = msg[0]
+            if kind == "end":
+                break
+            if state != "on":
+                continue
+            if kind == "event":
+                session.event(msg[1], msg[2], msg[3])
+                continue
+            _, t_sent, t, q, phase, est_phi = msg
+            fresh = session.twin is None
+            out = session.row(t, q, phase, est_phi)
+            if not out:
+                continue
+            now = time.monotonic()
+            lag = now - t_sent  # the live row's (the last)
+            if len(out) > 1 or (fresh and session.twin is not None):  # a catch-up: the twin made, a release
+                grace_until = now + CATCH_UP_GRACE
+            for r in out:
+                w.writerow([r["t"], *(r[c] for c in COLUMNS), 1e3 * lag if r is out[-1] else math.nan])
+                costs.append(r["shadow_cost_ms"])
+            rows += len(out)
+            lags.append(lag)
+            if rows % 100 < len(out):
+                fh.flush()
+            if grace_until > now and inbox.empty():  # caught up: the rows queued meanwhile are in
+                grace_until = now
+            if lag > lag_limit and now >= grace_until:
+                state = "switched off"
+                off = {"t": float(t), "lag_s": float(lag), "lag_limit_s": lag_limit, "rows": rows}
+                outbox.put(("off", off))
                 session.close()
+    except _Ended:
+        state = "not started"
+    except Exception as exc:  # the shadow must not take the run down: it says why and stops
+        state, error = "failed", f"{type(exc).__name__}: {exc}"
+        outbox.put(("off", {"t": math.nan, "error": error}))
+    finally:
+        if session is not None:
+            session.close()
+        if fh is not None:
+            fh.close()
     lag_ms, cost_ms = 1e3 * np.asarray(lags, dtype=float), np.asarray(costs, dtype=float)
 
     def pct(a):
@@ -419,6 +424,15 @@ class ShadowFeed:
                 return msg[1]
             if msg[0] == "summary":
                 self.summary = msg[1]
+
+    def abort(self) -> None:
+        """End the shadow process now, without its summary (the run did not start: a refused connection)."""
+        self.active = False
+        if self.proc.is_alive():
+            self.proc.terminate()  # this feed's own child, by its handle
+        self.proc.join(5.0)
+        self._in.close()
+        self._in.cancel_join_thread()
 
     def close(self, timeout: float = 60.0) -> dict:
         """End the shadow (it finishes its backlog first, within `timeout` s) and return its summary."""
