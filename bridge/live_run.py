@@ -459,8 +459,6 @@ def run_live(cfg: LiveRunConfig, out: str | Path, *, report: Callable[[str], Non
         if shadow is not None:
             shadow.abort()
         raise
-    if shadow is not None:
-        shadow = _shadow_ready(shadow, report)
     if on_connected is not None:
         on_connected(robot, imu)
     writer = None
@@ -469,6 +467,8 @@ def run_live(cfg: LiveRunConfig, out: str | Path, *, report: Callable[[str], Non
     checks: dict = {}
     wall0 = time.monotonic()
     try:
+        if shadow is not None:
+            shadow = _shadow_ready(shadow, report)
         q_now = np.asarray(robot.last_state.q, dtype=float)
         try:
             q_start = start_pose(ccfg, start_xy, q_now)
