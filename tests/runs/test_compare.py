@@ -9,7 +9,7 @@ import re
 import pytest
 
 from twin.runs.compare import CompareConfig, compare_runs, jsonable
-from twin.runs.report import write_report
+from twin.runs.report import chromium, render_in_chromium, write_report
 
 
 def test_a_run_against_itself_differs_nowhere(twin_run):
@@ -44,3 +44,13 @@ def test_the_report_folder_is_self_contained(damped_run, twin_run, tmp_path):
     # nothing it needs from elsewhere: no link, script or image by address
     assert not re.search(r"(src|href)=\"(?!data:)", html) and "<script" not in html
     assert "damping 2x" in html and len(j["per_step"]) == j["overall"]["steps_compared"]
+
+
+@pytest.mark.skipif(chromium() is None, reason="no chromium on PATH (apt-get install -y chromium)")
+def test_the_report_renders_in_headless_chromium(damped_run, twin_run, tmp_path):
+    """Opened from disk with no server, the report shows: a screenshot that is not blank, and Chromium's DOM holds
+    each of its three figures (decoded data URIs) and its two tables."""
+    out = tmp_path / "report"
+    write_report(damped_run, twin_run, out)
+    seen = render_in_chromium(out / "report.html", tmp_path / "shot.png", height=1600)
+    assert seen["img_in_dom"] == 3 and seen["tables_in_dom"] == 2 and seen["size"] == [1280, 1600]

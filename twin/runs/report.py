@@ -215,4 +215,48 @@ def write_report(path_a, path_b, out, config: CompareConfig | None = None) -> di
     return j
 
 
-__all__ = ["render_html", "write_report"]
+def chromium() -> str | None:
+    """A Chromium (or Chrome) on PATH, or None."""
+    import shutil
+
+    for name in ("chromium", "chromium-browser", "google-chrome", "chrome"):
+        exe = shutil.which(name)
+        if exe:
+            return exe
+    return None
+
+
+def render_in_chromium(report, png, *, width: int = 1280, height: int = 2400, timeout: float = 180.0) -> dict:
+    """Open `report` (a report.html) in headless Chromium from disk, no server: a screenshot into `png` and the
+    page's DOM as Chromium built it. Returns what it saw (the screenshot's size and contrast, the figures and
+    tables in the DOM); RuntimeError if Chromium is missing or the page did not render (a blank screenshot, a
+    figure of the file missing from the DOM)."""
+    import re
+    import subprocess
+
+    import numpy as np
+    from PIL import Image
+
+    exe = chromium()
+    if exe is None:
+        raise RuntimeError("no chromium on PATH (Debian: apt-get install -y chromium)")
+    report, png = Path(report), Path(png)
+    url = report.resolve().as_uri()
+    common = [exe, "--headless", "--no-sandbox", "--disable-gpu", "--hide-scrollbars", f"--window-size={width},{height}"]
+    subprocess.run([*common, f"--screenshot={png}", url], check=True, capture_output=True, timeout=timeout)
+    dom = subprocess.run([*common, "--dump-dom", url], check=True, capture_output=True, text=True,
+                         timeout=timeout).stdout
+    imgs_src = len(re.findall(r"<img\b", report.read_text()))
+    imgs_dom = len(re.findall(r'<img\b[^>]*src="data:image/png;base64,', dom))
+    a = np.asarray(Image.open(png).convert("L"), dtype=float)
+    out = {"chromium": exe, "screenshot": str(png), "size": [int(a.shape[1]), int(a.shape[0])],
+           "pixel_sd": float(a.std()), "dark_fraction": float(np.mean(a < 128)), "img_in_html": imgs_src,
+           "img_in_dom": imgs_dom, "tables_in_dom": len(re.findall(r"<table\b", dom))}
+    if out["pixel_sd"] < 5.0 or out["dark_fraction"] < 0.002:
+        raise RuntimeError(f"the screenshot looks blank: {out}")
+    if imgs_src == 0 or imgs_dom != imgs_src or out["tables_in_dom"] == 0:
+        raise RuntimeError(f"Chromium's DOM lacks the report's figures or tables: {out}")
+    return out
+
+
+__all__ = ["chromium", "render_html", "render_in_chromium", "write_report"]
