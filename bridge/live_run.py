@@ -333,8 +333,8 @@ class _ProgressLog:
 
 
 def _start_shadow(cfg: LiveRunConfig, out: Path, start_xy):
-    """The shadow twin's process (twin.experiments.shadow.ShadowFeed), spawned before the robot's connection (its
-    imports then overlap the connection); it starts its session (and shadow.csv) when the controller starts."""
+    """The shadow twin's process (twin.experiments.shadow.ShadowFeed), spawned once the robot is connected; it
+    starts its session (and shadow.csv) when the controller starts."""
     from twin.experiments.shadow import ShadowFeed
 
     return ShadowFeed(out / "shadow.csv", gait=cfg.gait, start_xy=start_xy, lag_limit=cfg.shadow_lag_limit)
@@ -452,13 +452,17 @@ def run_live(cfg: LiveRunConfig, out: str | Path, *, report: Callable[[str], Non
         ds = dry.summary
         report(f"  dry run: {ds['steps']} steps, {ds['displacement_m']:.3f} m in {ds['duration_s']:.1f} s "
                f"({ds['speed_cm_s']:.2f} cm/s), stopped because {ds['stopped_because']}")
-    shadow = _start_shadow(cfg, out, start_xy) if cfg.shadow else None
-    try:
-        robot, imu = connect(cfg, ccfg, safety)
-    except BaseException:
-        if shadow is not None:
-            shadow.abort()
-        raise
+    robot, imu = connect(cfg, ccfg, safety)
+    # the shadow's process once connected (its imports would compete with the connection on a loaded machine: a
+    # servo program that took longer than rtde_timeout to start was refused, measured), ready before any motion
+    shadow = None
+    if cfg.shadow:
+        try:
+            shadow = _start_shadow(cfg, out, start_xy)
+        except BaseException:
+            robot.close()
+            imu.close()
+            raise
     if on_connected is not None:
         on_connected(robot, imu)
     writer = None

@@ -20,8 +20,8 @@ Three layers:
     ShadowFeed     the session in its own process (multiprocessing, spawn; niced by 10), so it never takes the
                    controller's time: the live run's log hands it each row and event (a queue put: tens of
                    microseconds) and polls it, without blocking, for its one message "switched off". It is
-                   spawned before the robot's connection (its imports overlap the connection) and given the
-                   control period once connected (`start`).
+                   spawned once the robot is connected, says when it has imported what it needs, and is
+                   given the control period when the controller starts (`start`).
 
 Keeping up: the shadow's lag is the time from a row's hand-over (the controller logged it) to the shadow having
 taken it in (its state for that row computed; during a hold, the row queued HOLD_LOOKBACK behind), measured in
@@ -266,7 +266,7 @@ def _serve(inbox, outbox, path: str, kwargs: dict, lag_limit: float, nice: int) 
     error = None
     fh = None
     try:
-        import twin.sim.scene  # noqa: F401  (PyBullet: imported before "ready", while the run connects)
+        import twin.sim.scene  # noqa: F401  (PyBullet: imported before "ready", before the run starts)
 
         outbox.put(("ready", time.monotonic()))
         while kwargs.get("period") is None:  # the live run knows the period once connected: ShadowFeed.start
