@@ -25,7 +25,8 @@ ALLOWED = {
     "analysis": set(),
     "runs": {"model", "analysis"},
     "sim": {"model", "robot"},
-    "experiments": {"model", "sim", "robot", "estimation", "analysis", "runs"},
+    # experiments replay and shadow the controller's runs: they take its configuration and timing from control
+    "experiments": {"model", "sim", "robot", "estimation", "analysis", "runs", "control"},
 }
 #: parts that must not load pybullet, even indirectly
 NO_PYBULLET = ("model", "estimation", "robot", "control", "analysis", "runs")

@@ -142,3 +142,9 @@ class ControllerConfig:
 
 
 __all__ = ["ControllerConfig", "SupervisorConfig", "SwingUpConfig", "Workcell"]
+
+
+def stream_lead(gait: GaitConfig, workcell: Workcell) -> float:
+    """How far ahead of the arm the controller feeds the servo stream, s: the servoj law's lag (lookahead +
+    1 / gain) plus the arm's own tracking lag. One source for the controller and the replay of its runs."""
+    return gait.lookahead_time + 1.0 / gait.servo_gain + workcell.arm_lag

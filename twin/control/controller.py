@@ -43,7 +43,7 @@ import time
 
 import numpy as np
 
-from twin.control.config import ControllerConfig
+from twin.control.config import ControllerConfig, stream_lead
 from twin.control.phases import ControllerResult, NullLog, Phase, RunLog, StopReason
 from twin.control.relocation import JointPathPlanner, Relocation, Unreachable
 from twin.control import supervision
@@ -103,7 +103,7 @@ class RockWalkController:
             raise ValueError("the paper gait needs its apex waypoints (twin.control.paper.paper_waypoints)")
         w = cfg.workcell
         #: the stream is fed ahead by this: the servoj law's lag (lookahead + 1/gain) plus the arm's own
-        self.lag = gait.lookahead_time + 1.0 / gait.servo_gain + w.arm_lag
+        self.lag = stream_lead(gait, w)
         #: the speed caps the relocations are timed for (the gait's: the safety filter is configured with them;
         #: a backend that publishes tighter caps wins)
         caps = tuple(gait.speed_fraction * v for v in self.params.qd_max)

@@ -331,11 +331,11 @@ class MoveCalls:
 
 def controller_lag(gait: GaitConfig, run: RunFolder | None = None) -> float:
     """The controller's stream lead (twin.control.controller: lookahead + 1 / gain + the workcell's arm lag)."""
-    from twin.control.config import Workcell
+    from twin.control.config import Workcell, stream_lead
 
     wc = run.config.get("workcell") if run is not None else None
     arm_lag = float(wc.get("arm_lag", Workcell().arm_lag)) if isinstance(wc, dict) else Workcell().arm_lag
-    return gait.lookahead_time + 1.0 / gait.servo_gain + arm_lag
+    return stream_lead(gait, Workcell(arm_lag=arm_lag))
 
 
 def replay(run_dir: str | Path, out: str | Path, config: ReplayConfig | None = None, *,
