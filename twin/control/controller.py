@@ -47,7 +47,7 @@ from twin.control.config import ControllerConfig, stream_lead
 from twin.control.phases import ControllerResult, NullLog, Phase, RunLog, StopReason
 from twin.control.relocation import JointPathPlanner, Relocation, Unreachable
 from twin.control import supervision
-from twin.estimation.heading import HeadingTracker
+from twin.estimation.heading import HeadingTracker, heading_at_sample
 from twin.estimation.estimator import EstimatorConfig, RockingEstimate, RockingEstimator
 from twin.estimation.mount import MountConfig
 from twin.estimation.zero_velocity import (ThresholdConfig, ThresholdTrigger, ZeroVelocityConfig, ZeroVelocityEvent,
@@ -296,20 +296,10 @@ class RockWalkController:
                 self._on_zero(ev, now)
             return
         t_state = est.t_device if est.t_state is None else est.t_state
-        psi_m = None
-        if self.heading is not None:
-            try:
-                psi_m = self.heading.update(s.quat)
-            except ValueError:
-                psi_m = None
+        z = self.estimator.last_z
+        psi_m = heading_at_sample(self.heading, s.quat, float(z[1]) if z is not None else math.nan, est.phi)
         if psi_m is not None:
-            # the fused orientation's split of the turn about the rod into psi and phi is poor at this tilt (an
-            # error e of its 'up' moves psi by e / sin(theta), phi by about -e / tan(theta)) while their sum is
-            # good (e tan(theta / 2)); the estimate's phi is good: psi = (psi + phi)_fused - phi_estimated.
-            # Measured at row 1: the heading at the zeros 1.3 deg off (alternating with the side) -> 0.1 deg
-            z = self.estimator.last_z
-            fused_phi = float(z[1]) if z is not None else math.nan
-            self.psi = psi_m + (fused_phi - est.phi if math.isfinite(fused_phi) and math.isfinite(est.phi) else 0.0)
+            self.psi = psi_m
         elif self._psi_t is not None and not est.reset:
             self.psi += est.psi_dot * (t_state - self._psi_t)
         self._psi_t = t_state

@@ -45,6 +45,7 @@ import numpy as np
 
 from twin.config import from_dict
 from twin.estimation.estimator import EstimatorConfig, RockingEstimator
+from twin.estimation.heading import heading_at_sample
 from twin.model.gait import GaitConfig
 from twin.model.kinematics import ConeKinematics
 from twin.model.geometry import load_preset
@@ -258,12 +259,8 @@ class Follower:
             if est is None:
                 continue
             t_state = est.t_device if est.t_state is None else est.t_state
-            psi_m = None
-            if self.heading is not None:
-                try:
-                    psi_m = self.heading.update(x.quat)
-                except ValueError:  # a degenerate quaternion: the rate, as the controller does
-                    psi_m = None
+            z = self.estimator.last_z
+            psi_m = heading_at_sample(self.heading, x.quat, float(z[1]) if z is not None else math.nan, est.phi)
             if psi_m is not None:
                 self.psi = psi_m
             elif self._psi_t is not None and not est.reset:
