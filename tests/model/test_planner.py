@@ -406,3 +406,15 @@ def test_plan_to_goal_a_waypoint_exactly_on_the_reach_circle_is_inside(planner):
     assert on.steps_fit == len(on.plan.steps) and on.fits
     with pytest.raises(ValueError, match="^start "):  # a hair less reach: the start is outside
         planner.plan_to_goal(**kw, reach=float(np.nextafter(1.0, 0.0)))
+
+
+@pytest.mark.parametrize("rock", [math.radians(5), math.radians(14), math.radians(29)])
+def test_sweep_is_the_angle_the_contact_turns_about_the_apex_foot(planner, rock):
+    # at the release G lies straight behind A' (polar angle +-pi in the planner's frame, its sign a rounding's
+    # matter: -pi at 5 and 29 deg, +pi at 14), so the sweep must be taken across the cut; checked against the
+    # angle between A'G at the step's start and end
+    plan = planner.plan(GaitSpec(ab=1.35, hee=1.26, rock=rock, steps=2, heading=0.0))
+    st = plan.steps[0]
+    a, b = st.contact[0] - st.apex[:2], st.contact[-1] - st.apex[:2]
+    angle = math.acos(float(a @ b) / (np.linalg.norm(a) * np.linalg.norm(b)))
+    assert plan.sweep == pytest.approx(angle, abs=1e-9) and plan.sweep < 1.0
