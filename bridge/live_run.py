@@ -223,7 +223,7 @@ def imu_check(imu, seconds: float) -> dict:
         raise LiveRunRefused("--imu", f"{len(got)} samples in {seconds:g} s: is the IMU streaming there?")
     span = got[-1].t_device - got[0].t_device
     rate = (len(got) - 1) / span if span > 0 else math.nan
-    return {"samples": len(got), "rate_hz": rate, "calib": int(got[-1].calib),
+    return {"samples": len(got), "rate_hz": rate, "delivered_hz": len(got) / seconds, "calib": int(got[-1].calib),
             "calib_fields": calib_fields(got[-1].calib)}
 
 
@@ -260,6 +260,11 @@ def premotion_checks(robot, imu, ccfg: ControllerConfig, cfg: LiveRunConfig, mou
     if not 80.0 <= i["rate_hz"] <= 120.0:
         raise LiveRunRefused("--imu", f"the IMU streams at {i['rate_hz']:.1f} Hz; the estimator expects the "
                                       f"BNO055's 100 Hz")
+    if i["delivered_hz"] < 0.8 * i["rate_hz"]:  # by the device's clock it streams at rate_hz, but less arrives
+        report(f"  warning: only {i['samples']} samples arrived in {cfg.imu_check:g} s of wall clock, while the "
+               f"device's clock says {i['rate_hz']:.0f} Hz: the stream is not keeping real time (a slow link, or an "
+               f"emulator that falls behind on a loaded machine); the controller's IMU silence limit will stop "
+               f"the walk")
     if c["gyro"] < 3 or c["accel"] < 1:
         report("  warning: the BNO055 is not calibrated yet (gyro < 3 or accel < 1): keep it still a few seconds")
     if mount is None:
