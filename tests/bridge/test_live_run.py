@@ -1,8 +1,8 @@
 """The live run rehearsed on one machine (issue 10): `rockwalk emulate-ur --scene --hand` in its own process (the
 twin as the bench: a UR10 over RTDE on 127.0.x.y, the scene's simulated BNO055 as $RWIMU over TCP or a pty) and
 bridge.live_run.run_live / `rockwalk run` as the client, over real sockets, in real time. A short walk end to end,
-and the safety paths: a dropped RTDE link, the IMU link lost, a protective stop, Ctrl-C; refusals before any
-motion (no arming flag for a non-loopback robot, a robot that refuses, an IMU URL that does not open).
+and the safety paths: a dropped RTDE link, the IMU link lost, a protective stop, Ctrl-C, a host frozen (1 s with the
+relaxed watchdogs, 200 ms with the real ones); refusals before any motion (no arming flag for a non-loopback robot, a robot that refuses, an IMU URL that does not open).
 
 Lean: 125 Hz (a CB3 controller), 4 steps. The walk itself (within 10 % of the dry run over 20 steps, 125 and 500
 Hz, loop timing) is measured by benchmarks/bench_live.py, not here."""
