@@ -66,7 +66,8 @@ def test_live_run_refused_names_the_flag():
 def test_imu_check_rate_calibration_and_count():
     imu = FakeImu(_samples(5, 0.0625, calib=0x00, last_calib=0xE4))
     got = pf.imu_check(imu, 0.03)
-    assert got == {"samples": 5, "rate_hz": 64.0, "calib": 0xE4, "calib_fields": _expected_calib(0xE4)}
+    assert got == {"samples": 5, "rate_hz": 64.0, "delivered_hz": 5 / 0.03, "calib": 0xE4,
+                   "calib_fields": _expected_calib(0xE4)}
     # it read for the whole time, each wait within 0.1 s and within what was left
     assert len(imu.timeouts) > 5
     assert all(0.0 <= t <= 0.03 for t in imu.timeouts), imu.timeouts
@@ -136,13 +137,31 @@ def test_premotion_checks_accept_a_ready_robot_and_return_its_figures(setup):
                    "rate_hz": 125.0, "robot_mode": "RUNNING", "safety_mode": "NORMAL", "runtime_state": "PLAYING",
                    "safety": {"speed_fraction": 0.25, "tcp_speed_max": 0.5, "gait_speed_fraction": 0.25,
                               "gait_tcp_speed_max": 0.5},
-                   "imu": {"samples": 9, "rate_hz": 102.4, "calib": 0xFF, "calib_fields": _expected_calib(0xFF)},
+                   "imu": {"samples": 9, "rate_hz": 102.4, "delivered_hz": 900.0, "calib": 0xFF,
+                           "calib_fields": _expected_calib(0xFF)},
                    "mount": None, "reachable": True}
     assert lines[3:] == [
         "IMU socket://127.0.0.1:5760: 102.4 Hz (9 samples in 0.01 s), calibration sys 3 gyro 3 accel 3 mag 3",
         "  mount: none given (sensor axes = object axes); calibrate with `rockwalk calibrate-mount`",
         f"apex reachable along the planned walk ({ccfg.gait.steps} steps, about {0.016 * ccfg.gait.steps:.2f} m): "
         f"yes (twin.control.workspace, zigzag band included)"]
+
+
+@pytest.mark.parametrize("check_s, warned", [(0.08, False), (0.11, False), (0.115, True), (0.2, True)])
+def test_premotion_checks_warn_when_the_stream_delivers_less_than_its_device_rate(setup, check_s, warned):
+    """9 samples over 0.08 s of device time (100 Hz by the device's clock) arriving within `check_s` of wall
+    clock: fewer than 0.8 of the device rate per second (9 / check_s under 80 Hz: check_s > 0.1125 s) is warned
+    about."""
+    cfg0, ccfg, q = setup
+    cfg = LiveRunConfig(robot="127.0.0.1", imu_check=check_s)
+    out, lines = _run(setup, imu=FakeImu(_samples(9, 0.08)), cfg=cfg)
+    assert out["imu"]["rate_hz"] == pytest.approx(100.0)
+    assert out["imu"]["delivered_hz"] == pytest.approx(9 / check_s)
+    warning = [x for x in lines if "not keeping real time" in x]
+    assert bool(warning) == warned, lines
+    if warned:
+        assert warning[0].startswith(f"  warning: only 9 samples arrived in {check_s:g} s of wall clock, while the "
+                                     f"device's clock says 100 Hz")
 
 
 def test_premotion_checks_name_a_robot_not_on_loopback_and_an_unknown_mode(setup):
