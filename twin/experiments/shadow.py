@@ -259,6 +259,7 @@ def _serve(inbox, outbox, path: str, kwargs: dict, lag_limit: float, nice: int) 
     parent = os.getppid()
     c0 = time.process_time()
     lags, costs = [], []
+    judged = []  # the lags judged against the limit (outside a catch-up's grace)
     state, off = "on", None
     session = None
     rows = 0
@@ -304,7 +305,9 @@ def _serve(inbox, outbox, path: str, kwargs: dict, lag_limit: float, nice: int) 
             if len(out) > 1 or (fresh and session.twin is not None):  # a catch-up: the twin made, a release
                 grace_until = now + CATCH_UP_GRACE
             for r in out:
-                w.writerow([r["t"], *(r[c] for c in COLUMNS), 1e3 * lag if r is out[-1] else math.nan])
+                # t as signals.csv writes it (10 significant digits: twin.runs.folder), so a row's t is the key of
+                # the signals row it belongs to, whatever the robot's clock reads
+                w.writerow([f"{r['t']:.10g}", *(r[c] for c in COLUMNS), 1e3 * lag if r is out[-1] else math.nan])
                 costs.append(r["shadow_cost_ms"])
             rows += len(out)
             lags.append(lag)
@@ -312,6 +315,8 @@ def _serve(inbox, outbox, path: str, kwargs: dict, lag_limit: float, nice: int) 
                 fh.flush()
             if grace_until > now and inbox.empty():  # caught up: the rows queued meanwhile are in
                 grace_until = now
+            if now >= grace_until:
+                judged.append(lag)
             if lag > lag_limit and now >= grace_until:
                 state = "switched off"
                 off = {"t": float(t), "lag_s": float(lag), "lag_limit_s": lag_limit, "rows": rows}
@@ -336,6 +341,7 @@ def _serve(inbox, outbox, path: str, kwargs: dict, lag_limit: float, nice: int) 
                 "mean": float(a.mean())}
 
     outbox.put(("summary", {"state": state, "rows": rows, "lag_limit_s": lag_limit, "lag_ms": pct(lag_ms),
+                            "judged_lag_ms": pct(1e3 * np.asarray(judged, dtype=float)),
                             "cost_ms": pct(cost_ms), "cpu_s": time.process_time() - c0, "off": off, "error": error,
                             "phi0_deg": (math.degrees(session.phi0) if session is not None and
                                          session.phi0 is not None else None),
