@@ -109,6 +109,9 @@ def main() -> int:
         if r.returncode != 0:
             print(r.stderr, file=sys.stderr)
             return 1
+        # the shipped report names its runs as WORK/..., not by this machine's paths
+        for f in (out / "metrics.json", out / "report.html"):
+            f.write_text(f.read_text().replace(str(work), "WORK"))
         if work_tmp is not None:
             work_tmp.cleanup()
     from twin.runs.report import render_in_chromium

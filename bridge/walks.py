@@ -35,6 +35,11 @@ WALKS: dict[str, Walk] = {
     # times the turn, so its circle is about 1 m across whatever the turn rate: docs/gait.md)
     "straight100": Walk("default", {"steps": 100}, start_xy=(-0.72, -0.45),
                         what="row 1, 100 steps straight across the robot's front (y = -0.45 m)"),
+    # the same with brisk's caps (0.5 of the joint maxima, 0.7 m/s; the default move): in front of the robot's
+    # base the default caps stretch the moves, which then pump less (docs/gait.md: the default walk collapses)
+    "straight100-caps": Walk("default", {"steps": 100, "speed_fraction": 0.5, "tcp_speed_max": 0.7},
+                             start_xy=(-0.72, -0.45),
+                             what="row 1, 100 steps straight across the robot's front, brisk's caps"),
     "swing-up": Walk("default", {"start": "swing-up"}, what="row 1 from rest, swung up by the arm"),
 }
 

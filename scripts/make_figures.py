@@ -175,13 +175,17 @@ def make_dry_runs(write: bool) -> Result:
 
     from bridge.walks import WALKS, run_walk
 
+    from concurrent.futures import ProcessPoolExecutor
+
     rows = {}
     files = []
-    with tempfile.TemporaryDirectory() as tmp:
+    with tempfile.TemporaryDirectory() as tmp, ProcessPoolExecutor(max_workers=min(2, os.cpu_count() or 1)) as pool:
+        # each walk in its own process (its own PyBullet client), two at a time; the results taken in WALKS' order
+        futures = {name: pool.submit(run_walk, name, 40, Path(tmp) / name, plots=(name == "row1")) for name in WALKS}
         for name in WALKS:
             print(f"make_figures: dry run {name} ...", file=sys.stderr, flush=True)
             out = Path(tmp) / name
-            s = run_walk(name, 40, out, plots=(name == "row1"))
+            s = futures[name].result()
             r = {k: s[k] for k in DRY_KEYS}
             pred = r["predicted_displacement_m"]
             r["prediction_error_pct"] = 100.0 * (r["displacement_m"] / pred - 1.0) if pred else math.nan

@@ -45,14 +45,13 @@ def test_row1_walk_holds_the_amplitude(row1):
     assert abs(s["zero_timing_ms_mean"]) < 15 and s["zero_timing_ms_sd"] < 15
 
 
-@pytest.mark.xfail(strict=True, reason="known gap (docs/gait.md, limits; benchmarks/bench_prediction_gap.py): "
-                                       "the rod's play in the cage's ring (the pivot 6.5 mm off the true contact "
-                                       "sideways) and its slide along the ring (the tilt drifts), which the "
-                                       "reduced model cannot carry (row 1, 16 steps: 0.232 m walked, 0.260 m "
-                                       "predicted, -10.7 %)")
 def test_row1_walk_matches_the_prediction(row1):
-    """The issue's target: the walk within 10 % of the 3D model's prediction of the same controller."""
+    """The issue's target: the walk within 10 % of the 3D model's prediction of the same controller. It was a
+    known gap (-10.7 % here, -12.8 % over 40 steps; now -7.6 % here: 0.2403 m walked, 0.2601 m predicted) until the adaptive estimator's phi_ddot noise went from 0.05 to
+    0.01 (its zero-velocity timing scatter halved: the relocations start nearer the true zeros); the 40-step row 1
+    is now -9.9 % (README table). Other Table I settings are still -11.6 to -11.9 % (docs/gait.md, limits)."""
     s = row1[0].summary
+    print(f"walked {s['displacement_m']:.4f} m, predicted {s['predicted_displacement_m']:.4f} m")
     assert s["displacement_m"] == pytest.approx(s["predicted_displacement_m"], rel=0.10)
 
 
