@@ -457,11 +457,17 @@ def test_shadow_twin_follows_the_emulated_object(tmp_path):
 
 
 def test_shadow_twin_that_falls_behind_switches_itself_off(tmp_path):
-    """A lag limit no process can meet (0.1 ms): the shadow switches itself off at its first live row, says so in
-    events.jsonl and summary.json, and the walk goes on to its steps regardless."""
+    """A lag limit no process can meet (0.1 ms): the shadow switches itself off at its first judged row, says so
+    in events.jsonl and summary.json, and the walk goes on to its steps regardless. Its lag is not judged during a
+    catch-up's grace (at most CATCH_UP_GRACE = 5 s after the release is placed, less once its queue is empty): on a
+    loaded machine a 2-step walk (about 3 s) could end inside it, so the walk is 5 steps (about 7.5 s)."""
+    from twin.experiments.shadow import CATCH_UP_GRACE
+
     out = tmp_path / "run"
-    with _emulator(tmp_path, steps=2) as emu:
-        cfg = dataclasses.replace(_cfg(emu, steps=2), shadow_lag_limit=1e-4)
+    steps = 5
+    assert steps * 1.5 > CATCH_UP_GRACE + 1.0
+    with _emulator(tmp_path, steps=steps) as emu:
+        cfg = dataclasses.replace(_cfg(emu, steps=steps), shadow_lag_limit=1e-4)
         res = run_live(cfg, out, report=lambda line: None, confirm=None, plots=False)
     s = res.summary
     assert s["stopped_because"] == "steps", s.get("message")
