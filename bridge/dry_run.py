@@ -71,6 +71,9 @@ class DryRunConfig:
     # the twin's scene when it differs from `scene`, the nominal object that the controller and the prediction
     # are told (robustness studies, bridge.sweep.perturbation); its ab is used as given. None: `scene`
     world_scene: SceneConfig | None = None
+    #: where the controller plans its relocations (twin.control.config.ControllerConfig.planning): "inline" (the
+    #: dry run's default: deterministic), or "background", the live run's worker thread
+    planning: str = "inline"
 
 
 class LinkFailure:
@@ -159,8 +162,11 @@ class TruthLog:
 
 
 def default_start(gait: GaitConfig) -> tuple[float, float]:
-    """A' at the start, so that the walk is centred in front of the robot (the default workcell stands the arm
-    at y = -0.9 m, facing +y): start half the expected walk behind the origin along the heading."""
+    """A' at the start: the gait's own (GaitConfig.start_xy), or else the walk centred in front of the robot (the
+    default workcell stands the arm at y = -0.9 m, facing +y): half the expected walk behind the origin along the
+    heading."""
+    if gait.start_xy is not None:
+        return gait.start_xy
     expected = 0.011 * gait.steps  # m: about 11 mm a step at the row-1 amplitude (the model's prediction)
     expected = min(expected, 1.1)
     return (-0.5 * expected * math.cos(gait.heading), -0.5 * expected * math.sin(gait.heading))
@@ -217,7 +223,7 @@ def run_dry(cfg: DryRunConfig, out: str | Path, *, progress: bool = True, gui: b
     nominal = dataclasses.replace(cfg.scene, ab=gait.ab, gui=gui or cfg.scene.gui)
     scene_cfg = nominal if cfg.world_scene is None else dataclasses.replace(cfg.world_scene, gui=nominal.gui)
     start_xy = cfg.start_xy if cfg.start_xy is not None else default_start(gait)
-    ccfg = twin_controller_config(gait, nominal)
+    ccfg = dataclasses.replace(twin_controller_config(gait, nominal), planning=cfg.planning)
     wall0 = time.perf_counter()
     prediction = None
     imu_cfg = dataclasses.replace(cfg.imu, seed=cfg.seed)

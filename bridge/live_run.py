@@ -62,6 +62,8 @@ RELAXED_STALE = 0.4
 #: ... and the program's largest target step between two of its periods, in periods at the top joint speed (1
 #: normally): an emulator that falls behind ticks in bursts and so skips commands, each skip a double step
 RELAXED_STEP_PERIODS = 5
+#: s, the interpreter's thread switch interval during the walk (sys.setswitchinterval; Python's default 5 ms)
+SWITCH_INTERVAL = 0.0005
 
 
 @dataclass(frozen=True)
@@ -79,7 +81,7 @@ class LiveRunConfig:
     approach_accel: float = 0.3  # rad/s^2
     imu_check: float = 1.0  # s of IMU samples read before motion (rate, calibration)
     release_timeout: float | None = None  # s waiting for the hand to let go (default the supervisor's 120)
-    imu_timeout: float | None = None  # s of IMU silence that stops the arm (default the supervisor's 0.03)
+    imu_timeout: float | None = None  # s of IMU silence that stops the arm (default the supervisor's, SupervisorConfig.imu_timeout)
     #: a rehearsal on a loaded machine only (loopback robots only): the servo program's stale limit 0.4 s, its
     #: RTDE watchdog 2 Hz and its largest target step 5 periods' worth, the host watchdog 0.5 s -- instead of 40
     #: ms, 100 ms, one period and 50 ms, which a host (or emulator) descheduled for longer trips (the arm stops,
@@ -131,8 +133,9 @@ def controller_config(cfg: LiveRunConfig) -> ControllerConfig:
         sup = dataclasses.replace(sup, release_timeout=cfg.release_timeout)
     if cfg.imu_timeout is not None:
         sup = dataclasses.replace(sup, imu_timeout=cfg.imu_timeout)
+    # a live robot's periods go on while a relocation is planned (twin.control.config.ControllerConfig.planning)
     return ControllerConfig(gait=cfg.gait, workcell=workcell, supervisor=sup, preset=scene.preset,
-                            damping=scene.damping)
+                            damping=scene.damping, planning="background")
 
 
 def safety_config(cfg: LiveRunConfig, ccfg: ControllerConfig) -> SafetyConfig:
@@ -425,10 +428,15 @@ def run_live(cfg: LiveRunConfig, out: str | Path, *, report: Callable[[str], Non
         hold = ccfg.supervisor.release_timeout if gait.start == "hand" else 0.0
         max_time = cfg.max_time if cfg.max_time is not None else hold + 2.2 * gait.steps * 1.6 + 10
         t_run = robot.clock.now()
+        # the periods' threads (this loop, the RTDE reader, the IMU reader) get the interpreter from the planner's
+        # thread within SWITCH_INTERVAL, not Python's default 5 ms (2.5 periods at 500 Hz)
+        switch = sys.getswitchinterval()
+        sys.setswitchinterval(min(switch, SWITCH_INTERVAL))
         try:
             with sigterm_as_interrupt():
                 ctl.run(max_time=t_run + max_time)
         finally:
+            sys.setswitchinterval(switch)
             if bar is not None:
                 bar.close()
         if dry is not None:

@@ -51,9 +51,9 @@ def add_arguments(p) -> None:
     p.add_argument("--release-timeout", type=v.number(1.0, 3600.0, unit="s"), default=None,
                    help="hand start: how long the controller waits for the release, s (default 120)")
     p.add_argument("--imu-timeout", type=v.number(0.0, 1.0, lo_open=True, unit="s"), default=None,
-                   help="IMU silence that stops the arm, s (default 0.03: three of the BNO055's samples; the arm is "
-                        "at rest about 45 ms later). A rehearsal on a loaded machine may need 0.06: the emulator's "
-                        "IMU stream then arrives in bursts")
+                   help="IMU silence that stops the arm, s (default 0.05, the controller's SupervisorConfig: five of "
+                        "the BNO055's samples; the arm is at rest within 100 ms of the last sample). A rehearsal on a "
+                        "loaded machine may need 0.1: the emulator's IMU stream then arrives in bursts")
     p.add_argument("--relaxed-watchdogs", action="store_true",
                    help="a rehearsal on a loaded machine only (a loopback robot): the servo program's stale limit "
                         "0.4 s, RTDE watchdog 0.5 s and largest step 5 periods' worth, the host watchdog 0.5 s, "

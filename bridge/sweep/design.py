@@ -96,6 +96,8 @@ class RunSpec:
         body = {k: v for k, v in dataclasses.asdict(self).items() if k not in ("run_id", "point", "case")}
         if body.get("start_xy") is None:
             body.pop("start_xy")  # (the digests of runs made before the field existed stay the same)
+        if isinstance(body.get("gait"), dict) and body["gait"].get("start_xy", 0) is None:
+            body["gait"] = {k: v for k, v in body["gait"].items() if k != "start_xy"}  # (GaitConfig.start_xy, too)
         return hashlib.sha1(json.dumps(body, sort_keys=True, default=str).encode()).hexdigest()[:12]
 
     def to_dict(self) -> dict:

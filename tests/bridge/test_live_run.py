@@ -262,7 +262,9 @@ def test_sigint_stops_the_arm_and_keeps_the_run_folder(tmp_path):
         finally:
             if proc.poll() is None:
                 proc.kill()
-    assert proc.returncode == 1, (stdout, stderr)
+    summary = json.loads((out / "summary.json").read_text()) if (out / "summary.json").exists() else {}
+    # a run that stopped before its first relocation (a loaded machine: IMU silent, stall) is never sent the signal
+    assert proc.returncode == 1, (summary.get("stopped_because"), summary.get("message"), stdout, stderr)
     assert "Traceback" not in stderr
     run = _complete(out)
     assert run.summary["stopped_because"] == "interrupted"

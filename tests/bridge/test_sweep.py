@@ -58,6 +58,7 @@ def test_digest_follows_what_the_run_runs_with():
     assert all(a.digest != b.digest and b.start_xy == [-0.8, -0.15] for a, b in zip(runs, moved))
     # the digest of a run without a start is what it was before the field existed (old folders still resume)
     body = {k: v for k, v in dataclasses.asdict(runs[0]).items() if k not in ("run_id", "point", "case", "start_xy")}
+    assert body["gait"].pop("start_xy") is None  # nor the gait's own start (GaitConfig.start_xy) when it has none
     assert runs[0].digest == hashlib.sha1(json.dumps(body, sort_keys=True, default=str).encode()).hexdigest()[:12]
 
 
@@ -67,6 +68,9 @@ def test_start_xy_reaches_the_dry_run():
     run = specs(_cfg(sweep={"gait": "default", "steps": 2, "start_xy": [-0.8, -0.15]}))[0]
     assert dry_run_config(run).start_xy == (-0.8, -0.15)
     assert dry_run_config(specs(_cfg())[0]).start_xy is None
+    # a gait with its own start: a different run (its digest), the start reaching the dry run through the gait
+    own = specs(_cfg(sweep={"gait": "fast", "steps": 2}))[0]
+    assert tuple(own.gait["start_xy"]) == (-0.45, -0.32)
 
 
 @pytest.mark.parametrize("raw, words", [

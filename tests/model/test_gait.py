@@ -127,3 +127,22 @@ def test_steering_turns_towards_the_goal_and_stops_there():
     assert s.turn((0.0, 0.0), math.radians(10)) == pytest.approx(-math.radians(3))  # capped, towards the goal
     assert s.turn((0.0, 0.0), math.radians(-2)) == pytest.approx(0.5 * math.radians(2))
     assert not s.arrived((0.5, 0.0), 0.02) and s.arrived((0.97, 0.0), 0.02)
+
+
+def test_a_gait_carries_its_start(tmp_path):
+    """GaitConfig.start_xy: A' at the start, written and read back by dump_gait / load_gait, and what the dry run
+    starts from unless told otherwise; None keeps the dry run's default (the walk centred for 11 mm a step)."""
+    from bridge.dry_run import default_start
+    from twin.model.gait import dump_gait, load_gait
+
+    g = GaitConfig(steps=40, start_xy=(-0.62, -0.32))
+    p = tmp_path / "g.toml"
+    p.write_text(dump_gait(g, "a gait with a start"))
+    back = load_gait(p)
+    assert back == g and back.start_xy == (-0.62, -0.32)
+    assert default_start(back) == (-0.62, -0.32)
+    assert default_start(GaitConfig(steps=40)) == pytest.approx((-0.22, 0.0), abs=1e-12)  # 0.5 x 40 x 11 mm
+    assert "start_xy" not in dump_gait(GaitConfig())
+    for bad in ((1.0,), (0.0, math.nan), ("a", 0.0), (True, 0.0)):
+        with pytest.raises(ValueError, match="start_xy"):
+            GaitConfig(start_xy=bad)

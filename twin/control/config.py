@@ -66,7 +66,9 @@ class Workcell:
 class SupervisorConfig:
     """When to stop. Seconds, radians, metres."""
 
-    imu_timeout: float = 0.03  # s without an IMU sample (3 of the BNO055's 10 ms samples): stop the arm
+    #: s without an IMU sample (5 of the BNO055's 10 ms samples): stop the arm. The issue's limit; 30 ms stopped
+    #: emulated live runs on gaps of 30-40 ms that the 2-core machine makes in a 100 Hz TCP stream
+    imu_timeout: float = 0.05
     tilt_margin: float = math.radians(12.0)  # |theta - equilibrium tilt| beyond this: the object falls
     phi_max: float = math.radians(40.0)  # |phi| beyond this: the object falls
     stall_periods: float = 2.0  # no zero within this many free-rocking periods: stall
@@ -76,9 +78,9 @@ class SupervisorConfig:
     settle_time: float = 0.6  # s the controller keeps the link alive after a stop (the arm ramps down)
     #: rad/s^2, the deceleration of a fault stop (the backends' SafetyConfig.stop_decel, which the controller's
     #: deployments set to this): the walk's fastest joint (about 0.65 rad/s, at the speed caps) ramps to rest in
-    #: 43 ms, so with an IMU silence detected after imu_timeout (+ one period) the arm is at rest within 100 ms
+    #: 33 ms, so with an IMU silence detected after imu_timeout (+ one period) the arm is at rest within 100 ms
     #: (tests/control/test_faults.py); ur_rtde accepts joint accelerations up to 40 rad/s^2 (docs/sources.md s7)
-    stop_decel: float = 15.0
+    stop_decel: float = 20.0
     after_move: float = 0.3  # s after a relocation before the tilt is checked again
 
     def __post_init__(self):
@@ -130,8 +132,17 @@ class ControllerConfig:
     #: the tilt 6 deg lower) and a model that keeps ab puts the pivot of every relocation off the contact.
     track_ab: float = 0.5
     track_ab_range: float = 0.15  # m, how far from the gait's ab the tracked one may go
+    #: where a relocation's joint path is planned (twin.control.relocation.JointPathPlanner: ~35 IK solutions,
+    #: 12 ms of CPU on the 2-core machine of 2026-12, up to 50 ms of wall time under load): "inline" in the period
+    #: of the zero (deterministic in periods: the dry run, the lockstep comparison), or "background" in a worker
+    #: thread while the periods go on holding the arm, the move adopted in the first period after it is ready (a
+    #: live robot: at 500 Hz an inline plan left the servo stream without a command for 6-25 periods). The move
+    #: starts at the same time either way unless the plan is not ready by then.
+    planning: str = "inline"
 
     def __post_init__(self):
+        if self.planning not in ("inline", "background"):
+            raise ValueError(f"controller planning must be 'inline' or 'background', got {self.planning!r}")
         if not (isinstance(self.track_ab, (int, float)) and 0.0 <= self.track_ab <= 1.0):
             raise ValueError(f"controller track_ab must be in [0, 1], got {self.track_ab!r}")
         _pos("track_ab_range (m)", self.track_ab_range, 0.0, 0.5)

@@ -38,6 +38,7 @@ Imports model/, estimation/ and robot/ only.
 """
 from __future__ import annotations
 
+import collections
 import math
 import time
 
@@ -59,6 +60,12 @@ from twin.model.statics import holding_force, ring_offset
 from twin.model.geometry import load_preset
 from twin.model.prediction import fit_step_map
 from twin.robot.interfaces import Clock, Imu, ImuError, ImuSample, Robot, RobotError, RobotState
+
+
+#: IMU samples the estimator takes per control period at most (the rest wait for the next periods, in order): the
+#: BNO055's 100 Hz is at most 2 a period at 125 Hz in the twin, so a dry run never waits; a live host behind by a
+#: backlog is level again within a few periods (250 samples a second at 125 Hz against 100 coming)
+SAMPLES_PER_PERIOD = 2
 
 
 class RockWalkController:
@@ -136,7 +143,8 @@ class RockWalkController:
         self.psi = 0.0  # tracked heading, rad
         self._psi_t: float | None = None
         self.heading = HeadingTracker(self.estimator.r_bs) if cfg.heading_source == "imu" else None
-        self.last_sample_host: float | None = None
+        self.last_sample_host: float | None = None  # host time of the newest sample delivered
+        self._imu_backlog: collections.deque[ImuSample] = collections.deque()  # delivered, not yet estimated
         self.t_begin: float | None = None
         self.t_last_zero: float | None = None
         self.last_zero_side = 0.0
@@ -158,6 +166,9 @@ class RockWalkController:
         self.phi_offset = 0.0
         self._last_signed_arrival: float | None = None
         self._pending_turn = 0.0  # the second half of the last pair's turn, for the next relocation
+        #: config.planning == "background": the worker thread and the relocation being planned in it
+        self._planning_pool = None
+        self._pending: tuple | None = None  # (future, move, asked duration, contact)
 
     # ---- frames and the cage -------------------------------------------------------------------------------
     def hole_world(self, tool_base: np.ndarray) -> np.ndarray:
@@ -208,6 +219,8 @@ class RockWalkController:
                     self.step()
             except KeyboardInterrupt:
                 self.phase = Phase.DONE
+        finally:
+            self.close()
         return self.result
 
     def interrupt(self) -> None:
@@ -241,6 +254,8 @@ class RockWalkController:
             self._settle(now)
             self._log(now)
             return
+        if self._pending is not None:
+            self._adopt_plan(now)
         if self.phase not in (Phase.FINISH, Phase.ABORT):
             self._supervise(now)
         q = None
@@ -279,14 +294,21 @@ class RockWalkController:
 
     # ---- IMU -----------------------------------------------------------------------------------------------
     def _drain_imu(self, now: float) -> None:
+        """Take every sample the IMU has delivered (the newest one's host time is what the silence check sees),
+        and run the estimator on at most SAMPLES_PER_PERIOD of them, oldest first: a live host that fell behind
+        (a zero's work, a busy machine) catches up over a few periods instead of spending one period on a backlog
+        of tens of samples (3 ms each on the 2-core machine), which left the arm without a command for 50-250 ms."""
+        backlog = self._imu_backlog
         while True:
             s = self.imu.read(timeout=0.0)
             if s is None:
-                return
-            self._on_sample(s, now)
+                break
+            backlog.append(s)
+            self.last_sample_host = float(s.t_host)
+        for _ in range(min(len(backlog), SAMPLES_PER_PERIOD)):
+            self._on_sample(backlog.popleft(), now)
 
     def _on_sample(self, s: ImuSample, now: float) -> None:
-        self.last_sample_host = float(s.t_host)
         est = self.estimator.update(s)
         ev = None
         if self.threshold is not None:
@@ -365,7 +387,7 @@ class RockWalkController:
             return
         if self.phase is Phase.SWING_UP and not self.swing_up_kicked:
             return
-        if side == self.last_zero_side or self._moving(ev.t_zero_host):
+        if side == self.last_zero_side or self._moving(ev.t_zero_host) or self._pending is not None:
             self.log.event("zero_ignored", now, t_zero=ev.t_zero_host, phi=phi, why="same side" if side ==
                            self.last_zero_side else "during a relocation")
             return
@@ -459,8 +481,15 @@ class RockWalkController:
                           push_mass=gait.move.push_mass if gait.move.push_offset else 0.0,
                           clearance=self.config.workcell.cage_clearance, tool_rot0=self.tool_hold[:3, :3].copy(),
                           tool_yaw=turn + gait.move.tool_turn * (angle - turn))
+        if self.config.planning == "background":
+            self._plan_in_background(move, contact_w)
+            return
         if not self._plan(move):
             return
+        self._start_move(move, contact_w, now)
+
+    def _start_move(self, move: Relocation, contact_w: np.ndarray, now: float) -> None:
+        """A planned relocation becomes the current one (and the log's record of it)."""
         # planning takes wall time on a live robot (tens of ms of IK): the move may not start in the past
         move.t_start = max(move.t_start, self.clock.now() + self.lag)
         self.move = move
@@ -516,17 +545,50 @@ class RockWalkController:
     def _tool(self, move: Relocation, u: float) -> np.ndarray:
         return self.planner.tool(move, u)
 
+    def _plan_in_background(self, move: Relocation, contact_w: np.ndarray) -> None:
+        """config.planning == "background": the joint path is solved in a worker thread (the planner's inputs are
+        the move and the held joints, nothing it shares with the periods); _adopt_plan takes it when ready."""
+        if self._planning_pool is None:
+            from concurrent.futures import ThreadPoolExecutor
+
+            self._planning_pool = ThreadPoolExecutor(max_workers=1, thread_name_prefix="relocation-planner")
+        future = self._planning_pool.submit(self.planner.plan, move, self.q_hold.copy())
+        self._pending = (future, move, move.duration, contact_w)
+
+    def _adopt_plan(self, now: float) -> None:
+        """The background plan, once it is done: the move starts (or a WORKSPACE stop, as _plan makes it)."""
+        future, move, asked, contact_w = self._pending
+        if not future.done():
+            return
+        self._pending = None
+        if self.phase in (Phase.FINISH, Phase.ABORT, Phase.DONE):
+            return  # the walk stopped while the plan was made
+        if self._planned(move, asked, future.result, now):
+            self._start_move(move, contact_w, now)
+
+    def close(self) -> None:
+        """Ends the background planner's thread (config.planning == "background"); nothing else to release."""
+        pool, self._planning_pool = self._planning_pool, None
+        if pool is not None:
+            pool.shutdown(wait=True, cancel_futures=True)
+
     def _plan(self, move: Relocation) -> bool:
         """The move's joint path and duration (twin.control.relocation.JointPathPlanner); False (and a
         WORKSPACE stop) when it cannot be made."""
         asked = move.duration
+        return self._planned(move, asked, lambda: self.planner.plan(move, self.q_hold), None)
+
+    def _planned(self, move: Relocation, asked: float, plan, t: float | None) -> bool:
+        """The outcome of a plan (`plan()`: the planner's call, or the background plan's result): a WORKSPACE stop
+        and False when unreachable; a `move_stretched` event (at t, or now) when its duration grew from `asked`."""
         try:
-            stretched = self.planner.plan(move, self.q_hold)
+            stretched = plan()
         except Unreachable as exc:
             self._stop(StopReason.WORKSPACE, str(exc))
             return False
         if stretched:
-            self.log.event("move_stretched", self.clock.now(), duration=move.duration, asked=asked)
+            self.log.event("move_stretched", self.clock.now() if t is None else t, duration=move.duration,
+                           asked=asked)
         return True
 
     # ---- commands ------------------------------------------------------------------------------------------

@@ -148,6 +148,9 @@ class GaitConfig:
     heading: float = 0.0  # rad from world +x: the walking direction (the lean direction G -> A' at the start)
     turn_per_pair: float = 0.0  # rad, fixed turn at the relocation ending each pair (heading mode)
     goal: tuple[float, float] | None = None  # world (x, y) of A' to walk to (replaces steps as the end)
+    #: world (x, y) of A' at the start, m (None: the dry run's default, bridge.dry_run.default_start: the walk
+    #: centred in front of the robot for about 11 mm a step); a gait whose walk is longer carries its own
+    start_xy: tuple[float, float] | None = None
     start: str = "hand"  # "hand" (released from rest at +rock by a person) or "swing-up" (from rest at phi = 0)
     trigger: str = "predicted"  # "predicted" (model-based zero forecast) or "threshold" (the authors' gyro rule)
     move: MoveConfig = field(default_factory=MoveConfig)
@@ -182,6 +185,12 @@ class GaitConfig:
             if len(g) != 2 or not all(isinstance(v, (int, float)) and math.isfinite(v) for v in g):
                 raise ValueError(f"gait goal must be two finite numbers (x, y) in m, got {self.goal!r}")
             object.__setattr__(self, "goal", (float(g[0]), float(g[1])))
+        if self.start_xy is not None:
+            g = tuple(self.start_xy)
+            if len(g) != 2 or not all(isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
+                                      for v in g):
+                raise ValueError(f"gait start_xy must be two finite numbers (x, y) in m, got {self.start_xy!r}")
+            object.__setattr__(self, "start_xy", (float(g[0]), float(g[1])))
         _finite("lookahead_time (s)", self.lookahead_time, 0.03, 0.2)
         _finite("servo_gain", self.servo_gain, 100.0, 2000.0)
         _finite("speed_fraction", self.speed_fraction, 0.0, 1.0, open_lo=True)
