@@ -11,9 +11,11 @@ Policy (why reject, not clamp): a filter that quietly sends a different target t
 arm somewhere the planner did not intend; with an object caged in the tool, a per-joint clamp also bends the TCP
 path off its line. So every violation is rejected with a message naming the limit, and the backends stop the arm
 when the filter raises during a stream. The one documented exception is `jump_policy = "scale"`: a too-large
-per-period step is shortened *along the same joint-space direction* until the fastest joint is at its cap (the
-command lags but stays on the commanded path); each such period is counted in `SafetyFilter.scaled`, and the
-shortened target is checked against every other limit like any other. The default is "reject".
+per-period step is shortened *along the same joint-space direction* until the fastest joint is at its cap, and
+further until tool0 moves at no more than `tcp_speed_max` (the command lags but stays on the commanded path: a host
+that missed a period catches up at the caps instead of aborting the walk); each such period is counted once in
+`SafetyFilter.scaled`, and the shortened target is checked against every other limit like any other. The default is
+"reject".
 
 Limits by default are the UR10's, read from their one source, twin.model.ur10.UR10 (docs/sources.md s5): joint
 positions q_min..q_max (+-2 pi, the elbow +-pi as the arm's URDF) and speed caps a fraction (default 0.25) of the
@@ -320,16 +322,36 @@ class SafetyFilter:
                     f"(speed cap {self.config.speed_caps[j]:.3f} rad/s x period {self.period} s)"
                 )
         p = self._tcp(qa)
-        self._check_workspace(p)
         p_ref = self._last_p if self.last is not None and self._last_p is not None else self._tcp(ref)
         v = float(np.linalg.norm(p - p_ref)) / self.period
-        if v > self.config.tcp_speed_max * (1.0 + 1e-9):
-            self._reject(f"TCP speed: {v:.4f} m/s exceeds tcp_speed_max {self.config.tcp_speed_max:.4f} m/s")
+        cap = self.config.tcp_speed_max
+        if v > cap * (1.0 + 1e-9) and self.config.jump_policy == "scale":
+            # the same shortening along the joint-space step until tool0 moves at its cap: tool0's displacement is
+            # nearly linear in a period's step, so a few proportional corrections land on the cap from below
+            step, f = qa - ref, 1.0
+            for _ in range(TCP_SCALE_ITERATIONS):
+                f *= cap / v * (1.0 - 1e-9)
+                qs = ref + f * step
+                ps = self._tcp(qs)
+                v = float(np.linalg.norm(ps - p_ref)) / self.period
+                if v <= cap * (1.0 + 1e-9):
+                    break
+            if v <= cap * (1.0 + 1e-9):
+                qa, p = qs, ps
+                if ratio <= 1.0 + 1e-9:  # a period scaled by either cap counts once
+                    self.scaled += 1
+                self._check_limits(qa)
+        self._check_workspace(p)
+        if v > cap * (1.0 + 1e-9):
+            self._reject(f"TCP speed: {v:.4f} m/s exceeds tcp_speed_max {cap:.4f} m/s")
         self.last = qa
         self._last_p = p
         self.accepted += 1
         return tuple(float(x) for x in qa)
 
+
+#: proportional corrections of a "scale" step to tool0's speed cap (2-3 suffice for the UR10's periods)
+TCP_SCALE_ITERATIONS = 8
 
 _LOOPBACK_NAMES = {"localhost", "localhost.localdomain", "ip6-localhost"}
 

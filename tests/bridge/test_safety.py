@@ -732,3 +732,38 @@ def test_scaled_counts_every_period_and_flags_reset():
         w.raise_if_tripped()
     assert w.tripped is False
     assert not is_loopback("localhostX") and not is_loopback("X127.0.0.1")
+
+
+def test_scale_policy_shortens_a_step_to_the_tcp_cap_along_its_direction():
+    """jump_policy "scale": a step within the joint caps that moves tool0 faster than tcp_speed_max (a host that
+    missed a period, catching up) is shortened along the same joint-space direction until tool0 moves at the cap,
+    counted once; "reject" refuses the same command."""
+    q = np.array(Q0)
+    d = np.array([0.01, 0.0, 0.0, 0.0, 0.0, 0.0])  # ~1 m lever: ~1.2 m/s in 8 ms, within the full joint caps
+    r = make(tcp_speed_max=0.5, speed_fraction=1.0)
+    with pytest.raises(SafetyViolation, match="TCP speed"):
+        r.filter(q + d, state())
+    f = make(tcp_speed_max=0.5, speed_fraction=1.0, jump_policy="scale")
+    out = np.array(f.filter(q + d, state()))
+    v = np.linalg.norm(ur10.fk(out)[:3, 3] - ur10.fk(q)[:3, 3]) / PERIOD
+    assert 0.5 * (1 - 1e-6) <= v <= 0.5 * (1 + 1e-9)
+    step = out - q
+    np.testing.assert_allclose(step / np.linalg.norm(step), d / np.linalg.norm(d), atol=1e-12)
+    assert 0.3 < step[0] / d[0] < 0.6 and f.scaled == 1
+    # a step over both caps: shortened to the joint cap first, then to tool0's; one scaled period
+    g = make(tcp_speed_max=0.5, speed_fraction=0.25, jump_policy="scale")
+    out = np.array(g.filter(q + 4 * d, state()))
+    v = np.linalg.norm(ur10.fk(out)[:3, 3] - ur10.fk(q)[:3, 3]) / PERIOD
+    assert v <= 0.5 * (1 + 1e-9) and g.scaled == 1
+    assert abs(out[0] - q[0]) <= 0.25 * QD_MAX[0] * PERIOD * (1 + 1e-9)
+
+
+def test_scale_policy_tcp_step_on_a_linear_tool_lands_on_the_cap():
+    f = xyz_filter(jump_policy="scale", tcp_speed_max=1.0, workspace_radius=100.0, z_max=50.0, floor_z=-50.0,
+                   speed_fraction=1.0)
+    q0 = np.array([0.1, 0.2, 0.3, 0.0, 0.0, 0.0])
+    f.filter(q0, state(q0))
+    out = np.array(f.filter(q0 + np.array([0.006, 0.008, 0.0, 0.0, 0.0, 0.0]), state(q0)))  # 10 mm: 1.25 m/s
+    assert np.linalg.norm(out[:3] - q0[:3]) / PERIOD == pytest.approx(1.0, rel=1e-8)
+    np.testing.assert_allclose((out - q0)[:2] / np.linalg.norm((out - q0)[:2]), [0.6, 0.8], atol=1e-12)
+    assert f.scaled == 1
