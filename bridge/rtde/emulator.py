@@ -55,11 +55,10 @@ from __future__ import annotations
 
 import collections
 import logging
+import queue
 import threading
 import time
 from typing import Any, Mapping, Sequence
-
-import numpy as np
 
 from bridge.rtde import codec, fields
 from bridge.rtde.codec import TextMessage
@@ -76,10 +75,19 @@ from bridge.rtde.protocols import (  # noqa: F401 (RegisterProtocol, WATCHDOG_AC
 from bridge.rtde.rtde_server import RtdeFields, RtdeServer
 from bridge.rtde.script_server import ScriptServer, is_program, is_stop_command
 from bridge.rtde.ur_rtde_protocol import UrRtdeControlProtocol
-from twin.model import ur10, ur10_fast
+from twin.model import ur10_fast
 from twin.robot.interfaces import RobotMode, RuntimeState, SafetyMode, SimulatedArm
 
 log = logging.getLogger(__name__)
+
+#: Hz above which a sender thread takes the data packages (UrEmulator(sender_thread=True)): at 500 Hz it let the
+#: emulated bench's clock keep 0.93-0.97 of real time instead of 0.87-0.91 on the 2-core machine (2026-12-22); at
+#: 125 Hz the simulation keeps time without it and the packages came more evenly inline (interval max 25-31 against
+#: 43-49 ms in two runs each, benchmarks/bench_live.py)
+SENDER_MIN_HZ = 250.0
+
+#: the arm's servo caps, one tuple passed every period (twin.sim.arm.Ur10Arm checks a repeated tuple once)
+_QD_CAPS = tuple(float(x) for x in QD_MAX)
 
 #: outputs a controller publishes that the emulator does not model: fixed, plausible values
 STATIC_OUTPUTS: Mapping[str, Any] = {
@@ -124,6 +132,7 @@ class UrEmulator:
         realtime: bool = True,
         lockstep: bool = False,
         start: bool = True,
+        sender_thread: bool = False,
         logger: logging.Logger | None = None,
     ):
         self.arm = arm
@@ -136,6 +145,11 @@ class UrEmulator:
             raise ValueError(f"frequency must be in (0, 1000] Hz (125 CB3, 500 e-Series), got {frequency!r}")
         self.frequency = float(frequency)
         self.period = 1.0 / self.frequency
+        #: the realtime loop hands its data packages to a sender thread (see _run), at rates above
+        #: SENDER_MIN_HZ; for a process that owns the emulator and keeps its thread switch interval short
+        #: (`rockwalk emulate-ur`: with Python's default 5 ms the sender waits for the interpreter while a late
+        #: simulation thread holds it)
+        self.sender_thread = bool(sender_thread) and self.frequency > SENDER_MIN_HZ
         for name, port in (("rtde_port", rtde_port), ("dashboard_port", dashboard_port), ("script_port", script_port)):
             if not (isinstance(port, int) and 0 <= port < 65536):
                 raise ValueError(f"{name} must be 0..65535 (0 = any free port), got {port!r}")
@@ -167,7 +181,7 @@ class UrEmulator:
         self.scripts_received = 0
         # the arm as last measured, and the TCP pose of the previous period (for actual_TCP_speed)
         self.actual_q = q0
-        self._prev_tcp: np.ndarray | None = None
+        self._prev_tcp = None  # the last period's tool0 (R rows, p), for actual_TCP_speed
         # statistics
         self.ticks = 0
         self.overruns = 0
@@ -178,6 +192,7 @@ class UrEmulator:
 
         self._listeners: list[TcpListener] = []
         self._sim_thread: threading.Thread | None = None
+        self._outbox: queue.SimpleQueue | None = None  # the realtime loop's packages for its sender thread
         self.rtde: TcpListener | None = None
         self.dashboard: TcpListener | None = None
         self.script: TcpListener | None = None
@@ -514,6 +529,35 @@ class UrEmulator:
         if self.lockstep:
             self._run_lockstep()
             return
+        if not self.sender_thread:
+            self._run_realtime()
+            return
+        # the data packages leave from a thread of their own: a send to a loopback client costs 0.1-0.4 ms of
+        # the kernel's time on this 2-core machine (its receive path runs in the sender's call), a fifth of a
+        # 500 Hz period the simulation needs; the order of the packages is kept (one FIFO, one sender)
+        self._outbox = queue.SimpleQueue()
+        sender = threading.Thread(target=self._send_loop, args=(self._outbox,), name="ur-emulator-send", daemon=True)
+        sender.start()
+        try:
+            self._run_realtime()
+        finally:
+            self._outbox.put(None)
+            sender.join(timeout=5.0)
+            self._outbox = None
+
+    def _send_loop(self, outbox) -> None:
+        while True:
+            packets = outbox.get()
+            if packets is None:
+                return
+            self._send(packets)
+
+    def _send(self, packets) -> None:
+        for s, pkt in packets:
+            if s.send(pkt):
+                self.packages_sent += 1
+
+    def _run_realtime(self) -> None:
         T = self.period
         next_t = time.monotonic()
         while not self._stop.is_set():
@@ -558,11 +602,11 @@ class UrEmulator:
             self.motion.step()
             q_set = self.motion.q.copy()
         try:
-            self.arm.set_joint_targets(tuple(q_set), tuple(QD_MAX))
+            self.arm.set_joint_targets(tuple(q_set), _QD_CAPS)
         except ValueError as exc:  # e.g. a target beyond a joint limit: the robot would protective-stop
             self.log.error("emulator: joint target refused by the arm (%s)", exc)
             self.inject_protective_stop()
-            self.arm.set_joint_targets(self.actual_q, tuple(QD_MAX))
+            self.arm.set_joint_targets(self.actual_q, _QD_CAPS)
         self.arm.step(self.period)
         with self._lock:
             self.ticks += 1
@@ -571,21 +615,35 @@ class UrEmulator:
             if self._stalled.is_set():
                 return
             packets = self.rtde_server.packets(self.ticks)
-        for s, pkt in packets:
-            if s.send(pkt):
-                self.packages_sent += 1
+        outbox = self._outbox
+        if outbox is not None:
+            if packets:
+                outbox.put(packets)
+            return
+        self._send(packets)
 
     def _update_outputs(self, publish_time: float) -> None:
         """The outputs of this period: the arm as measured, the motion's setpoint, the controller state."""
         o = self.rtde_fields.outputs
         q = self.actual_q
         m = self.motion
-        tcp = ur10_fast.fk(q)  # = ur10.fk to 1e-12 (tests/model/test_ur10.py), in plain floats: 10x cheaper
-        if self._prev_tcp is not None:
-            dp = (tcp[:3, 3] - self._prev_tcp[:3, 3]) / self.period
-            dr = ur10.matrix_to_rotvec(tcp[:3, :3] @ self._prev_tcp[:3, :3].T) / self.period
-            o["actual_TCP_speed"] = tuple(float(x) for x in (*dp, *dr))
-        self._prev_tcp = tcp
+        # plain floats (twin.model.ur10_fast: = ur10.fk / matrix_to_rotvec to 1e-12, tests/model/test_ur10_fast.py):
+        # at 500 Hz the numpy versions were a third of the emulated bench's period
+        R, p = ur10_fast.fk_rows(q)
+        prev = self._prev_tcp
+        if prev is not None:
+            (a0, a1, a2), (b0, b1, b2), (c0, c1, c2) = R
+            (e0, e1, e2), (f0, f1, f2), (g0, g1, g2) = prev[0]
+            inv = 1.0 / self.period
+            # R @ R_prev.T, row by row
+            dr = ur10_fast.rotvec_of_rows(
+                (a0 * e0 + a1 * e1 + a2 * e2, a0 * f0 + a1 * f1 + a2 * f2, a0 * g0 + a1 * g1 + a2 * g2),
+                (b0 * e0 + b1 * e1 + b2 * e2, b0 * f0 + b1 * f1 + b2 * f2, b0 * g0 + b1 * g1 + b2 * g2),
+                (c0 * e0 + c1 * e1 + c2 * e2, c0 * f0 + c1 * f1 + c2 * f2, c0 * g0 + c1 * g1 + c2 * g2))
+            pp = prev[1]
+            o["actual_TCP_speed"] = ((p[0] - pp[0]) * inv, (p[1] - pp[1]) * inv, (p[2] - pp[2]) * inv,
+                                     dr[0] * inv, dr[1] * inv, dr[2] * inv)
+        self._prev_tcp = (R, p)
         o["timestamp"] = float(publish_time)
         o["actual_execution_time"] = 0.0
         o["actual_q"] = q
@@ -593,8 +651,8 @@ class UrEmulator:
         o["target_q"] = tuple(float(x) for x in m.q)
         o["target_qd"] = tuple(float(x) for x in m.qd)
         o["target_qdd"] = tuple(float(x) for x in m.qdd)
-        o["actual_TCP_pose"] = ur10.matrix_to_pose(tcp)
-        o["target_TCP_pose"] = ur10.matrix_to_pose(ur10_fast.fk(m.q))
+        o["actual_TCP_pose"] = (*p, *ur10_fast.rotvec_of_rows(*R))
+        o["target_TCP_pose"] = ur10_fast.tcp_pose(m.q)
         o.update(self.state.status_outputs())
         self.rtde_fields.echo_inputs()
 

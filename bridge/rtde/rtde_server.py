@@ -54,6 +54,7 @@ class RtdeFields:
         for name, value in (output_defaults or {}).items():
             self.write_output(name, value)
         self.updated: set[str] = set()  # input names some client package carried this period
+        self._unechoed: set[str] = set(self.inputs)  # inputs written since the last echo_inputs()
 
     def write_inputs(self, values: Mapping[str, Any]) -> None:
         unknown = [n for n in values if n not in self.inputs]
@@ -61,6 +62,7 @@ class RtdeFields:
             raise ValueError(f"write_inputs: not RTDE inputs: {unknown}")
         self.inputs.update(values)
         self.updated.update(values)
+        self._unechoed.update(values)
 
     def take_updated(self) -> frozenset[str]:
         updated = frozenset(self.updated)
@@ -73,10 +75,13 @@ class RtdeFields:
         self.outputs[name] = value
 
     def echo_inputs(self) -> None:
-        o = self.outputs
-        for n, v in self.inputs.items():
+        """Copy the inputs written since the last call to the outputs of the same name (only those: the others
+        already hold their value; a period's few written registers, not all of them, at 500 Hz)."""
+        o, i = self.outputs, self.inputs
+        for n in self._unechoed:
             if n in o:
-                o[n] = v
+                o[n] = i[n]
+        self._unechoed.clear()
 
 
 class RtdeSession:

@@ -51,3 +51,14 @@ def test_tcp_pose_and_matrix_to_pose_equal_the_reference():
         ref = ur10.tcp_pose(q)
         np.testing.assert_allclose(ur10_fast.tcp_pose(q), ref, atol=1e-12)
         np.testing.assert_allclose(ur10_fast.matrix_to_pose(ur10.fk(q)), ref, atol=1e-12)
+
+
+def test_rotvec_of_rows_equals_the_reference_for_small_relative_rotations():
+    """The emulator's actual_TCP_speed: the rotation between two periods' tool0 (R @ R_prev.T), angles 1e-9..1 rad."""
+    rng = np.random.default_rng(5)
+    for q in rng.uniform(-math.pi, math.pi, (200, 6)):
+        dq = rng.normal(size=6) * 10.0 ** rng.uniform(-9, 0)
+        R1, R0 = ur10.fk(q + dq)[:3, :3], ur10.fk(q)[:3, :3]
+        rel = R1 @ R0.T
+        got = ur10_fast.rotvec_of_rows(*(tuple(float(v) for v in rel[i]) for i in range(3)))
+        np.testing.assert_allclose(got, ur10.matrix_to_rotvec(rel), atol=1e-12)

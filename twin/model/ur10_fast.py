@@ -57,7 +57,7 @@ def fk(q, params: UrParams = UR10) -> np.ndarray:
                      [0.0, 0.0, 0.0, 1.0]])
 
 
-def _rotvec(r0, r1, r2) -> tuple[float, float, float]:
+def rotvec_of_rows(r0, r1, r2) -> tuple[float, float, float]:
     """Rotation vector of the rotation with rows r0, r1, r2 (as twin.model.ur10.matrix_to_rotvec: Shepperd's
     quaternion, w >= 0, angle in [0, pi])."""
     m00, m01, m02 = r0
@@ -90,14 +90,14 @@ def matrix_to_pose(T) -> tuple[float, float, float, float, float, float]:
     """UR pose (x, y, z, rx, ry, rz) of a 4x4 transform (as twin.model.ur10.matrix_to_pose)."""
     T = np.asarray(T, dtype=float)
     rows = [tuple(float(v) for v in T[i, :3]) for i in range(3)]
-    rx, ry, rz = _rotvec(*rows)
+    rx, ry, rz = rotvec_of_rows(*rows)
     return float(T[0, 3]), float(T[1, 3]), float(T[2, 3]), rx, ry, rz
 
 
 def tcp_pose(q, params: UrParams = UR10) -> tuple[float, float, float, float, float, float]:
     """UR pose of tool0 in base for joints q (RTDE actual_TCP_pose with a zero TCP offset), plain floats."""
     (r0, r1, r2), (px, py, pz) = fk_rows(q, params)
-    rx, ry, rz = _rotvec(r0, r1, r2)
+    rx, ry, rz = rotvec_of_rows(r0, r1, r2)
     return px, py, pz, rx, ry, rz
 
 
