@@ -202,7 +202,7 @@ def run(args) -> int:
     try:
         emu = UrEmulator(arm, host=args.host, rtde_port=args.rtde_port, dashboard_port=args.dashboard_port,
                          script_port=args.script_port, frequency=args.rate, controller_version=version,
-                         protocols=[RockwalkScriptProtocol])
+                         protocols=[RockwalkScriptProtocol], sender_thread=True)
     except OSError as exc:
         closer()
         if exc.errno in (errno.EADDRINUSE, errno.EADDRNOTAVAIL, errno.EACCES):
@@ -233,12 +233,18 @@ def run(args) -> int:
               + (f"{args.release_after:g} s after the host holds the arm under servo, or on "
                  if args.release_after > 0 else "on ") + "the dashboard command `emulator release`")
     announce("emulate-ur", args.host, ports, args.ready_file, **extra)
-    print("Ctrl-C to stop", flush=True)
-    t0 = time.monotonic()
-    last = t0
+    # this process owns the emulator: its threads (the simulation, the package sender, the connections) take
+    # the interpreter from each other within SWITCH_INTERVAL (Python's default 5 ms is 2.5 periods at 500 Hz)
+    from bridge.live_run import SWITCH_INTERVAL
+
+    sys.setswitchinterval(SWITCH_INTERVAL)
     try:
         with stop_on_sigterm():
-            _serve(args, emu, arm, scene, t0, last)
+            # the ready line inside the handler's reach: a Ctrl-C right after it is a clean stop too (it came
+            # before the import above, and a Ctrl-C during that import ended the process with exit 130)
+            print("Ctrl-C to stop", flush=True)
+            t0 = time.monotonic()
+            _serve(args, emu, arm, scene, t0, t0)
     except KeyboardInterrupt:
         print("stopping", flush=True)
     finally:

@@ -18,6 +18,7 @@ import argparse
 import importlib
 import os
 import pkgutil
+import signal
 import sys
 import traceback
 
@@ -68,8 +69,21 @@ def _after_broken_pipe() -> None:
         pass
 
 
+def _interruptible() -> None:
+    """Ctrl-C (SIGINT) raises KeyboardInterrupt even in a process started with SIGINT ignored: a non-interactive
+    shell starts its background jobs so (`rockwalk run ... &` in a script, or a test suite run that way), Python
+    then leaves it ignored, and a `kill -INT` -- the stop an operator's script sends -- would leave the arm
+    walking. Every command here stops the arm / keeps its run folder on KeyboardInterrupt."""
+    try:
+        if signal.getsignal(signal.SIGINT) is signal.SIG_IGN:
+            signal.signal(signal.SIGINT, signal.default_int_handler)
+    except ValueError:  # not the main thread (main() called from one): leave it
+        pass
+
+
 def main(argv: list[str] | None = None) -> int:
     silence_pybullet_banner()
+    _interruptible()
     argv = list(sys.argv[1:] if argv is None else argv)
     parser = build_parser()
     debug = "--debug" in argv

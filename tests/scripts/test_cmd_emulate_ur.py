@@ -27,9 +27,12 @@ RELAXED = dict(stall_periods=50.0, safety=SafetyConfig(watchdog_timeout=0.5),
 
 
 class Cli:
-    def __init__(self, *flags: str, timeout: float = 60.0):
+    def __init__(self, *flags: str, timeout: float = 60.0, sigint_ignored: bool = False):
         self.host = loopback_host()
         cmd = [sys.executable, "-m", "scripts.rockwalk", "emulate-ur", "--host", self.host, *flags]
+        if sigint_ignored:  # started as a non-interactive shell starts a background job: SIGINT ignored, then exec
+            cmd = [sys.executable, "-c", "import os, signal, sys; signal.signal(signal.SIGINT, signal.SIG_IGN); "
+                   "os.execv(sys.executable, [sys.executable, *sys.argv[1:]])", *cmd[1:]]
         self.proc = subprocess.Popen(cmd, cwd=str(REPO), env=dict(os.environ, PYTHONPATH=str(REPO)),
                                      stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
         self.lines: list[str] = []
@@ -55,6 +58,15 @@ class Cli:
                 self.proc.kill()
                 self.proc.wait(5)
         return self.proc.returncode, self.proc.stderr.read()
+
+
+def test_ctrl_c_stops_it_even_when_started_with_sigint_ignored():
+    """A process started with SIGINT ignored (a script's `rockwalk ... &`) still stops on SIGINT: the command
+    restores Python's KeyboardInterrupt (scripts.rockwalk._interruptible); before, it ran on until killed."""
+    cli = Cli(sigint_ignored=True)
+    rc, err = cli.close()  # SIGINT, then at most 10 s before a SIGKILL
+    assert rc == 0, err[-2000:]
+    assert "stopping" in cli.lines
 
 
 def test_scene_emulator_serves_the_project_servo_program():
