@@ -37,7 +37,9 @@ scenarios per cell, fixed model (adapt False) beside adaptive (the defaults):
          announced amplitude (phi at the zero) over the step zeros after the third; phi RMS with the apex held
          (from 0.2 s after each move to the next).
 
-`cost`: CPU time per sample of the current estimator against the second version's configuration (v2, above).
+`cost`: CPU time per sample of the current estimator against the second version's configuration (v2, above), the
+fixed model and the adaptive filter's marginal alone (handover_sd 0: its estimates not conditioned on the model over
+the first 2-2.5 s of learning).
 
     python benchmarks/bench_estimator.py [--part effects grid cost] [--seeds N] [--quick]
 """
@@ -348,6 +350,7 @@ def cost(seeds, quick: bool) -> None:
     res: dict[str, list[float]] = {}
     cfgs = {"v2 (fixed, markov)": EstimatorConfig(damping=0.0, sample_delay=run.state_delay, **V2),
             "v3 fixed model": EstimatorConfig(damping=0.0, sample_delay=run.state_delay, adapt=False),
+            "v3 adaptive alone": EstimatorConfig(damping=0.0, sample_delay=run.state_delay, handover_sd=0.0),
             "v3 (defaults)": EstimatorConfig(damping=0.0, sample_delay=run.state_delay)}
     for _ in range(3 if quick else 7):
         for name, cfg in cfgs.items():

@@ -78,6 +78,40 @@ def test_adaptive_learns_the_period_and_damping_and_keeps_the_timing(slow_object
     assert errs_fixed.mean() < -0.005
 
 
+def test_estimates_are_conditioned_on_the_model_until_the_stiffness_is_learnt():
+    """EstimatorConfig.handover_sd: until the adaptive filter knows the stiffness to 1 %, its estimates are its state
+    given the model's stiffness and damping (the Gaussian conditional), then its marginal -- output only, the filter
+    runs exactly as without it; on an object that matches the model the conditioned estimate is closer to the truth
+    over the first swings than the marginal."""
+    truth = RockingModel(load_preset("cad_1p04kg"), AB, HEE, damping=0.0)
+    run = simulate_run(truth, math.radians(16.0), 6.0,
+                       imu_config=SimImuConfig(seed=101, mount_quat=MOUNT.quat, mount_position=(0.3, 0.0, 0.4)))
+    cfg = EstimatorConfig(damping=0.0, sample_delay=run.state_delay)
+
+    def estimates(c):
+        est = RockingEstimator(c, MOUNT)
+        return est, [e for e in map(est.update, run.samples) if e is not None]
+
+    est, cond = estimates(cfg)
+    alone_est, alone = estimates(dataclasses.replace(cfg, handover_sd=0.0))
+    src = [e.source for e in cond]
+    first = src.index("conditioned")  # the learning begins at the second sample (the first initialises the filter)
+    n = src.index("adaptive", first)
+    assert first == 1 and set(src[first:n]) == {"conditioned"} and set(src[n:]) == {"adaptive"}
+    t_hand = cond[n].t_device - cond[0].t_device
+    assert 0.5 < t_hand < truth.linearised_period(HEE)  # measured 2.2 s (the period 2.60 s)
+    assert alone[n - 1].stiffness_sd >= 0.01 * alone[n - 1].stiffness and alone[n].stiffness_sd < 0.01 * alone[n].stiffness
+    assert all(e.stiffness == 1.0 and e.damping == 0.0 and e.stiffness_sd == 0.0 for e in cond[first:n])
+    assert cond[n:] == alone[n:]  # the marginal after the hand-over, the filter untouched by the conditioning
+    assert np.array_equal(est.ukf.x, alone_est.ukf.x) and np.array_equal(est.ukf.P, alone_est.ukf.P)
+
+    def rms(ests):
+        ts = np.array([e.t_state for e in ests])
+        err = np.array([e.phi for e in ests]) - np.interp(ts, run.t, run.phi)
+        return math.degrees(float(np.sqrt(np.mean(err[ts > 1.0] ** 2))))
+    assert rms(cond[:n]) < 0.8 * rms(alone[:n])  # measured 0.15 against 0.45 deg (seed 101; 102, 103: 0.24 / 0.78, 0.09 / 0.29)
+
+
 def test_fixed_model_mode_keeps_the_model():
     from scripts import cmd_estimate, rockwalk
 

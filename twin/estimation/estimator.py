@@ -103,6 +103,24 @@ class EstimatorConfig:
     damping_sd0: float = 0.05  # N m s/rad, prior sd of the damping (prior mean: `damping`)
     damping_walk: float = 0.0005  # N m s/rad/sqrt(s), random walk of the damping
     stiffness_bounds: tuple[float, float] = (0.5, 2.0)  # k is kept inside (a period within 0.71-1.41 x the model's)
+    handover_sd: float = 0.01  # with adapt: until the learnt stiffness scale is known to this relative sd (about 2.2 s
+    #                              of free rocking, less than a period), the estimates given out are the filter's state
+    #                              conditioned on the model's stiffness and damping (the Gaussian conditional of the
+    #                              joint posterior: x + P_x,kc P_kc,kc^-1 ((0, damping) - (ln k, c))), then its
+    #                              marginal. Before it has seen a period the filter cannot tell a larger swing from a
+    #                              stiffer object: its marginal phi then carries the stiffness's prior (the matched
+    #                              case's phi RMS from 1 s: 0.144 deg, the conditioned one 0.085). Output only: the
+    #                              filter runs as without it. 0: the marginal from the first sample
+    handover_chi2: float = 20.0  # ... or as soon as the data contradict the model: the model's (ln k, c) = (0, damping)
+    #                              that far from the learnt pair (squared Mahalanobis distance; 20: chi-square, 2
+    #                              degrees of freedom, p = 5e-5). Conditioned on a wrong damping (0.075 against an
+    #                              undamped object) to the end the estimate was 0.28 deg RMS off; with 20 the marginal
+    #                              takes over after 0.34 s. 9.21 (p = 0.01) also let go of a right model on some seeds
+    #                              (the realistic sensor's errors move the learnt pair): phi RMS from 1 s 0.145 -> 0.178
+    handover_time: float = 2.5  # s of device time after the learning began after which the marginal is given out in
+    #                              any case: in a walk the stiffness is learnt only while the apex is held (a few
+    #                              tenths of a second a step) and its sd falls slowly; conditioned on the model to
+    #                              the end, a walk would be estimated as the fixed model estimates it
     gyro_noise: float = math.radians(0.11)  # rad/s, sd per axis (0.1 deg/s rms + 1/16 deg/s quantisation)
     gyro_scale_sd: float = 0.02  # relative: gyro sd per axis that grows with the rate, gyro_scale_sd x |omega| (the
     #                              datasheet's +-1 % scale-factor tolerance and the mount calibration's error tilt
@@ -162,7 +180,7 @@ class EstimatorConfig:
                      "sample_delay", "sample_age_sd", "tilt_error_sd", "stiffness_sd0", "jump_rate", "jump_fraction", "jump_guard", "tilt_anchor_tau", "tilt_dev_sd",
                      "move_settle", "gyro_noise_moving", "learn_settle",
                      "fusion_gain_sd0", "fusion_gain_walk", "gyro_scale_sd", "learn_start",
-                     "stiffness_walk", "damping_sd0", "damping_walk"):
+                     "stiffness_walk", "damping_sd0", "damping_walk", "handover_sd", "handover_time", "handover_chi2"):
             v = getattr(self, name)
             if not (isinstance(v, (int, float)) and math.isfinite(v) and v >= 0):
                 raise ValueError(f"estimator {name} must be a non-negative number, got {v!r}")
@@ -214,6 +232,9 @@ class RockingEstimate:
     damping_sd: float = 0.0
     period: float | None = None  # s, the linearised period of the rocking the filter now believes in
     fusion_error: tuple[float, float] = (0.0, 0.0)  # rad, the fused quaternion's estimated (theta, phi) error
+    source: str = "adaptive"  # "adaptive" (the marginal of the adaptive filter), "conditioned" (its state given the
+    #                           model's stiffness and damping: before they are learnt, EstimatorConfig.handover_sd) or
+    #                           "fixed" (the fixed model: adapt off)
 
     def to_dict(self) -> dict:
         return {
@@ -224,6 +245,7 @@ class RockingEstimate:
             "t_state": self.t_device if self.t_state is None else self.t_state,
             "stiffness": self.stiffness, "stiffness_sd": self.stiffness_sd, "damping": self.damping,
             "damping_sd": self.damping_sd, "period": self.period, "fusion_error": list(self.fusion_error),
+            "source": self.source,
         }
 
 
@@ -306,6 +328,8 @@ class RockingEstimator:
         self._learn_from: float | None = None  # device time from which the parameters are learnt again
         self._jump_guard_until: float | None = None  # device time until which gyro jumps are not counted
         self._prior_pending = False  # the parameters' prior variance is still to be opened (at learn_start)
+        self._learn_began: float | None = None  # device time the prior was opened (the learning began)
+        self._handed_over = not (cfg.adapt and cfg.handover_sd > 0)  # the marginal is given out (handover_sd)
         self._held = False
         self.last_z: np.ndarray | None = None  # the last sample's measurement [theta_m, phi_m, gyro x y z]
         self._rho = [0.0, 0.0]  # the replica's fusion error: rotation vector (x, y) in the fusion's world frame, rad
@@ -636,12 +660,16 @@ class RockingEstimator:
         """Learning starts: the stiffness and damping get their prior variance (until now they were the model's)."""
         cfg = self.config
         self._prior_pending = False
+        self._learn_began = self._t
         self.ukf.P[self.ik, self.ik] += cfg.stiffness_sd0 ** 2
         self.ukf.P[self.ic, self.ic] += cfg.damping_sd0 ** 2
 
     def forget_parameters(self) -> None:
-        """Back to the priors for the stiffness and damping at the next initialisation (and now, if running)."""
+        """Back to the priors for the stiffness and damping at the next initialisation (and now, if running); the
+        estimates are conditioned on the model again until they are learnt (handover_sd)."""
         self._params = None
+        self._handed_over = not (self.config.adapt and self.config.handover_sd > 0)
+        self._learn_began = self._t
         if self.ik is not None and self._t is not None:
             cfg = self.config
             P = self.ukf.P
@@ -730,6 +758,20 @@ class RockingEstimator:
                 return  # duplicate or late: keep the newest
         self._seq = seq
 
+    def _conditioned(self, x: np.ndarray, P: np.ndarray) -> tuple[np.ndarray, np.ndarray] | None:
+        """The state's mean and covariance given the model's stiffness scale (ln k = 0) and the configured damping:
+        the Gaussian conditional of the filter's joint posterior (a copy; the filter is not changed); None when
+        the learnt pair puts the model beyond `handover_chi2`."""
+        th = [self.ik, self.ic]
+        Ptt = P[np.ix_(th, th)]
+        Pxt = P[:, th]
+        d = np.array([0.0, self.config.damping]) - x[th]
+        sol = np.linalg.solve(Ptt, np.column_stack([d, Pxt.T]))
+        if float(d @ sol[:, 0]) > self.config.handover_chi2:
+            return None
+        G = sol[:, 1:].T  # P_x,kc P_kc,kc^-1
+        return x + G @ d, P - G @ Pxt.T
+
     def _keep_parameters(self) -> None:
         x = self.ukf.x
         lo, hi = self._log_bounds
@@ -740,6 +782,7 @@ class RockingEstimator:
 
     # -- public -----------------------------------------------------------------------------------------------------
     def update(self, sample: ImuSample) -> RockingEstimate | None:
+        """One sample in, its estimate out (None if the sample was skipped)."""
         cfg = self.config
         st = self.stats
         st.samples += 1
@@ -792,18 +835,30 @@ class RockingEstimator:
                     reset = True
         st.updates += 1
         x, P = self.ukf.x, self.ukf.P
+        source = "fixed"
         if self.ik is not None:
             self._keep_parameters()
             k, c = math.exp(float(x[self.ik])), float(x[self.ic])
             ksd, csd = k * math.sqrt(max(P[self.ik, self.ik], 0.0)), math.sqrt(max(P[self.ic, self.ic], 0.0))
+            source = "adaptive"
         else:
             k, c, ksd, csd = 1.0, cfg.damping, 0.0, 0.0
+        if self.ig is not None:
+            self._gain = (min(max(float(x[self.ig]), 0.0), 2.0), float(P[self.ig, self.ig]))
+            x[self.ig] = self._gain[0]
+        if not self._handed_over and self._learn_began is not None and not self._prior_pending:
+            cond = None
+            if ksd >= cfg.handover_sd * k and t - self._learn_began < cfg.handover_time:
+                cond = self._conditioned(x, P)
+            if cond is None:
+                self._handed_over = True  # learnt, or the model contradicted: the marginal from this sample on
+            else:
+                x, P = cond
+                k, c, ksd, csd, source = 1.0, cfg.damping, 0.0, 0.0, "conditioned"
         fe = [0.0, 0.0]
         if self.ig is not None:
             g = float(x[self.ig])
             fe = [g * self._rep_err[0], g * self._rep_err[1]]
-            self._gain = (min(max(g, 0.0), 2.0), float(P[self.ig, self.ig]))
-            x[self.ig] = self._gain[0]
         if self.ie is not None:
             fe[0] += float(x[self.ie])
             fe[1] += float(x[self.ie + 1])
@@ -813,7 +868,7 @@ class RockingEstimator:
             phi_sd=math.sqrt(max(P[0, 0], 0.0)), phi_dot_sd=math.sqrt(max(P[1, 1], 0.0)),
             used_angles=bool(used[0]), used_gyro=bool(used[1]), reset=reset, t_state=t - cfg.sample_delay,
             stiffness=k, damping=c, stiffness_sd=ksd, damping_sd=csd, period=self.model_period / math.sqrt(k),
-            fusion_error=(fe[0], fe[1]))
+            fusion_error=(fe[0], fe[1]), source=source)
 
 
 __all__ = ["EstimatorConfig", "EstimatorStats", "ReducedTable", "RockingEstimate", "RockingEstimator",
