@@ -49,6 +49,7 @@ import _loopback  # noqa: E402
 
 from bridge.emulated_bench import EmulatorProcess, truth_walk  # noqa: E402
 from bridge.live_run import LiveRunConfig, run_live  # noqa: E402
+from twin.control.config import SupervisorConfig  # noqa: E402
 from twin.model.gait import load_gait  # noqa: E402
 from twin.runs.folder import RunFolder  # noqa: E402
 
@@ -183,10 +184,12 @@ def main(argv=None) -> int:
                     help="A' at the start (world, m; default: the dry run's)")
     ap.add_argument("--pty", action="store_true", help="the IMU over a pty (default: socket:// over TCP)")
     ap.add_argument("--busy", type=int, default=0, help="spinning processes during the run")
-    ap.add_argument("--imu-timeout", type=float, default=None, help="s (default the supervisor's 0.03)")
+    ap.add_argument("--imu-timeout", type=float, default=None, help=f"s (default the supervisor's {SupervisorConfig().imu_timeout:g})")
     ap.add_argument("--dry-run-first", action="store_true")
     ap.add_argument("--relaxed-watchdogs", action="store_true",
                     help="bridge.live_run.LiveRunConfig.relaxed_watchdogs (a loaded machine)")
+    ap.add_argument("--no-shadow", action="store_true",
+                    help="no shadow twin beside the run (rockwalk run --no-shadow): its process shares the 2 cores")
     ap.add_argument("--out", default=None, help="run folder (default: a temporary one, removed)")
     ap.add_argument("--json", default=None, metavar="FILE", help="also write the figures as JSON")
     ap.add_argument("--table", action="store_true", help="125 and 500 Hz, 0 and 2 busy processes: one table")
@@ -201,7 +204,7 @@ def main(argv=None) -> int:
     imu_flags = ["--imu-pty"] if a.pty else ["--imu-tcp", "0"]
     print(f"emulated live run: {a.gait} gait, {a.steps} steps, {a.rate} Hz (controller {version}), IMU over "
           f"{'a pty' if a.pty else 'TCP'}, {host}; {os.cpu_count()} cores, load average {os.getloadavg()[0]:.2f}"
-          f", {a.busy} busy processes; IMU silence limit {a.imu_timeout or 0.03:g} s, "
+          f", {a.busy} busy processes; IMU silence limit {a.imu_timeout or SupervisorConfig().imu_timeout:g} s, "
           f"{'relaxed' if a.relaxed_watchdogs else 'the real'} watchdogs", flush=True)
     busy = [subprocess.Popen([sys.executable, "-c", "while True: pass"]) for _ in range(a.busy)]
     emu = None
@@ -213,7 +216,7 @@ def main(argv=None) -> int:
         cfg = LiveRunConfig(gait=gait, robot=host, imu=emu.imu_url, imu_timeout=a.imu_timeout,
                             dry_run_first=a.dry_run_first, relaxed_watchdogs=a.relaxed_watchdogs,
                             start_xy=tuple(a.start_xy) if a.start_xy else None, speed_fraction=a.speed_fraction,
-                            tcp_speed_max=a.tcp_speed_max)
+                            tcp_speed_max=a.tcp_speed_max, shadow=not a.no_shadow)
         t0 = time.monotonic()
         res = run_live(cfg, out, report=lambda line: print("  | " + line, flush=True), confirm=lambda q: True,
                        plots=False)
