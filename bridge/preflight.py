@@ -177,6 +177,43 @@ def check_reachable(ccfg: ControllerConfig, q0, gait: GaitConfig, prediction) ->
         raise ValueError(f"--steps {gait.steps}: the walk (about {length:.2f} m) leaves the arm's reach after about "
                          f"{s:.2f} m, at ({at[0]:.2f}, {at[1]:.2f}) m ({why}): walk fewer steps, turn (--turn-deg) "
                          f"or give a --goal")
+    bad = pedestal_conflict(ccfg, gait, prediction, apex_w)
+    if bad is not None:
+        t, clear, at = bad
+        raise ValueError(f"--steps {gait.steps}: the walk would bring the object within {100 * clear:.1f} cm of the "
+                         f"robot's pedestal (margin {100 * w.pedestal_margin:.0f} cm) about {t:.0f} s in, the apex "
+                         f"at ({at[0]:.2f}, {at[1]:.2f}) m: start further from the robot (--start-xy), walk fewer "
+                         f"steps or another heading")
+
+
+def pedestal_conflict(ccfg: ControllerConfig, gait: GaitConfig, prediction, apex_w, *, every: float = 0.1):
+    """(time, clearance, apex) of the first instant of the predicted walk (its dense trace, every `every` s) at
+    which the object comes nearer the pedestal than the workcell's margin (twin.control.workspace.object_distance),
+    or None; None too without a prediction's trace or a pedestal. The prediction walks from its own start:
+    shifted to the arm's apex `apex_w`."""
+    from twin.control.workspace import object_distance
+    from twin.model.geometry import load_preset
+    from twin.model.kinematics import ConeKinematics
+
+    w = ccfg.workcell
+    if (w.pedestal_half_size is None or prediction is None or getattr(prediction, "psi", None) is None
+            or len(prediction.t) == 0):
+        return None
+    geom = load_preset(ccfg.preset).geometry
+    kin = ConeKinematics(geom, gait.ab)
+    trace = np.asarray(prediction.apex_trace, dtype=float)
+    shift = np.asarray(apex_w, dtype=float)[:2] - np.asarray(prediction.steps[0].apex, dtype=float)[:2]
+    stride = max(1, int(round(every / max(float(prediction.t[1] - prediction.t[0]), 1e-9)))) if len(prediction.t) > 1 else 1
+    for i in range(0, len(prediction.t), stride):
+        apex = np.array([trace[i, 0] + shift[0], trace[i, 1] + shift[1], trace[i, 2]])
+        try:
+            conf = kin.configuration(apex, float(prediction.psi[i]), float(prediction.phi[i]))
+        except ValueError:
+            continue
+        clear = object_distance(conf, geom, w)
+        if clear < w.pedestal_margin:
+            return float(prediction.t[i]), clear, apex
+    return None
 
 
 def recovery_advice(message: str) -> str:
@@ -199,5 +236,5 @@ def recovery_advice(message: str) -> str:
     return "check the robot's state on the pendant, then start `rockwalk run` again"
 
 
-__all__ = ["LiveRunRefused", "calib_fields", "check_caps", "check_reachable", "imu_check", "premotion_checks",
-           "recovery_advice"]
+__all__ = ["LiveRunRefused", "calib_fields", "check_caps", "check_reachable", "imu_check", "pedestal_conflict",
+           "premotion_checks", "recovery_advice"]

@@ -446,3 +446,20 @@ def test_check_reachable_a_turning_walk_turns_once_a_pair(setup):
                                    f"at ({at[0]:.2f}, {at[1]:.2f}) m ({why})")
     straight = expected_path(apex[:2], gait.heading, 3.2, 0.05, 0.03)  # the default pair length would differ
     assert first_unreachable(w, tool, q, apex, straight)[0] != s
+
+
+def test_a_walk_predicted_to_reach_the_pedestal_is_refused_before_any_motion(tmp_path):
+    """check_reachable along the prediction's trace (pedestal_conflict): the walk of
+    tests/control/test_faults.py::test_walk_into_the_pedestal_stops_before_the_object_reaches_it is refused with one
+    clear message and no run folder's signals; the same walk from further away is accepted."""
+    from bridge.dry_run import DryRunConfig, run_dry
+    from twin.model.gait import GaitConfig
+
+    gait = GaitConfig(steps=10)
+    with pytest.raises(ValueError, match="pedestal") as err:
+        run_dry(DryRunConfig(gait=gait, start_xy=(0.3, -0.40)), tmp_path / "near", progress=False, plots=False)
+    assert "--start-xy" in str(err.value)
+    assert not (tmp_path / "near" / "signals.csv").exists()
+    res = run_dry(DryRunConfig(gait=gait, start_xy=(0.3, -0.10), max_time=0.2), tmp_path / "far", progress=False,
+                  plots=False)
+    assert res.summary is not None

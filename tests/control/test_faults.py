@@ -74,3 +74,35 @@ def test_robot_error_is_a_clean_abort_with_the_log_kept(tmp_path):
     _complete(run)
     assert run.summary["stopped_because"] == "robot_error"
     assert any(e["why"] == "robot_error" for e in run.events_of("fault"))
+
+
+def test_walk_into_the_pedestal_stops_before_the_object_reaches_it(tmp_path):
+    """A walk whose object would run into the robot's pedestal (the twin's box under the base; its disk trails
+    the apex and reaches a rim radius to the side): the controller stops walking with the apex held at the zero
+    before the swing that would come within the workcell's margin, every swing it made planned outside it. The
+    same walk with no pedestal in the scene (and none in the workcell) walks on: it was the pedestal that stopped
+    it, not the reach. (The pre-motion check, with the prediction, refuses it before any motion:
+    tests/bridge/test_preflight.py.)"""
+    gait = GaitConfig(steps=10)
+    res, run = _run(tmp_path, Faults(), "pedestal", gait=gait, start_xy=(0.3, -0.40))
+    _complete(run)
+    assert res.summary["stopped_because"] == "workspace"
+    (fault,) = run.events_of("fault")
+    assert "pedestal" in fault["message"]
+    rel = run.events_of("relocation")
+    assert 2 <= len(rel) < gait.steps
+    from twin.control.config import Workcell
+
+    margin = Workcell().pedestal_margin  # the twin's workcell keeps the default (bridge.dry_run.twin_workcell)
+    assert all(r["pedestal_clearance"] >= margin for r in rel)
+    # held up to the stop: the amplitude within 1.5 deg of the command after the first steps
+    arrivals = np.degrees(res.controller.arrivals[2:])
+    assert np.all(np.abs(arrivals - np.degrees(gait.rock)) < 1.5)
+    import dataclasses
+
+    from twin.sim.scene_config import SceneConfig
+
+    free, run_free = _run(tmp_path, Faults(), "no-pedestal", gait=gait, start_xy=(0.3, -0.40),
+                          scene=dataclasses.replace(SceneConfig(), pedestal=False))
+    assert free.summary["stopped_because"] == "steps"
+    assert all(r["pedestal_clearance"] is None for r in run_free.events_of("relocation"))  # inf: null in JSON

@@ -276,3 +276,89 @@ def test_first_unreachable_a_point_exactly_at_the_reach_is_inside():
     assert first_unreachable(wc, tool, q, aw, np.array([[0.0, 0.0], [0.0, 0.25]]), swing=0.0) is None
     wc = dataclasses.replace(WC, reach=float(np.nextafter(dist, 0.0)))
     assert first_unreachable(wc, tool, q, aw, np.array([[0.0, 0.0], [0.0, 0.25]]), swing=0.0)[1] == pytest.approx(aw1)
+
+
+# ---- the pedestal: the object's distance from what the arm stands on ------------------------------------------
+from twin.control.workspace import box_distance, object_distance, pedestal_clearance  # noqa: E402
+
+BOX = Workcell(base_position=(1.0, 2.0, 1.0), pedestal_half_size=(0.2, 0.1))  # x 0.8..1.2, y 1.9..2.1
+
+
+def _square(cx, cy, half, z=0.0):
+    return np.array([[cx + half, cy + half, z], [cx - half, cy + half, z], [cx - half, cy - half, z],
+                     [cx + half, cy - half, z]])
+
+
+def test_box_distance_against_closed_forms():
+    # a square beside the box along +x: the gap between the facing sides
+    assert box_distance(_square(1.5, 2.0, 0.1), BOX) == pytest.approx(0.2, abs=1e-12)
+    # off a corner: the corner-to-corner distance
+    assert box_distance(_square(1.4, 2.3, 0.1), BOX) == pytest.approx(math.hypot(0.1, 0.1), abs=1e-12)
+    # a shape whose edge passes a box corner closer than any of its vertices (a big diamond)
+    diamond = np.array([[1.5, 2.6, 0.0], [1.5 - 0.4, 2.2, 0.0], [1.5, 1.8, 0.0], [1.9, 2.2, 0.0]])
+    # the edge (1.1, 2.2) -> (1.5, 1.8), i.e. x + y = 3.3, against the corner (1.2, 2.1): (3.3 - 3.3) / sqrt 2 = 0
+    assert box_distance(diamond, BOX) == pytest.approx(0.0, abs=1e-12)
+    moved = diamond + np.array([0.1, 0.0, 0.0])  # x + y = 3.4: 0.1 / sqrt 2 from the corner
+    assert box_distance(moved, BOX) == pytest.approx(0.1 / math.sqrt(2), abs=1e-12)
+    # overlapping: the vertex (1.17, 2.08) 0.03 inside the +x face and 0.02 inside the +y face: 0.02 deep
+    assert box_distance(_square(1.25, 2.0, 0.08), BOX) == pytest.approx(-0.02, abs=1e-12)
+    # a box corner inside a shape whose vertices are all outside the box
+    assert box_distance(_square(1.3, 2.2, 0.15), BOX) < 0
+    # a rod (a polyline) right across the box with both ends outside: overlapping, not the ends' distance
+    rod = np.array([[0.5, 2.0, 0.1], [1.5, 2.0, 0.1]])
+    assert box_distance(rod, BOX, closed=False) <= 0.0
+    assert box_distance(rod + np.array([0.0, 0.3, 0.0]), BOX, closed=False) == pytest.approx(0.2, abs=1e-12)
+    # above the box's top, or no pedestal: nothing to keep clear of
+    assert box_distance(_square(1.0, 2.0, 0.05, z=1.5), BOX) == math.inf
+    assert box_distance(_square(1.0, 2.0, 0.05), dataclasses.replace(BOX, pedestal_half_size=None)) == math.inf
+
+
+def test_object_distance_is_a_lower_bound_of_the_twins_collision_distance():
+    """Against PyBullet's own closest-point query between the twin's object (rim disk, rod and supports, built from
+    the URDF) and its pedestal, over random configurations near the pedestal: where they are apart, never over
+    PyBullet's distance (the sampled rim's chords: sub-millimetre); an overlap always seen as one (its depth is
+    only about right); and how much under the distance the bound is stays what docs/gait.md reports (the hull's
+    wedges between the rod and the rim)."""
+    import pybullet as p
+
+    from twin.sim.scene import Scene
+    from twin.sim.scene_config import SceneConfig
+
+    cfg = SceneConfig()
+    rng = np.random.default_rng(7)
+    pairs = []
+    with Scene(cfg) as sc:
+        wc = Workcell(base_position=cfg.arm_base_position, pedestal_half_size=cfg.pedestal_half_size)
+        while len(pairs) < 120:
+            apex = np.array([rng.uniform(-0.5, 0.8), rng.uniform(-0.6, -0.2), rng.uniform(1.1, 1.3)])
+            try:
+                conf = sc.kin.rest_configuration(apex, math.radians(rng.uniform(-16, 16)),
+                                                 math.radians(rng.uniform(-60, 60)))
+            except ValueError:
+                continue
+            sc.set_object_pose(conf.rotation, conf.disk_centre)
+            cps = p.getClosestPoints(sc.object, sc.pedestal, distance=0.3, physicsClientId=sc.client)
+            if not cps:
+                continue
+            pairs.append((object_distance(conf, sc.kin.geometry, wc), min(c[8] for c in cps)))
+    ours, pb = np.array(pairs).T
+    near = pb > 0
+    assert np.all(ours[near] <= pb[near] + 1e-3)
+    assert np.all(ours[pb < 0] < 0)
+    assert near.sum() > 30
+    assert np.median(pb[near] - ours[near]) < 0.08  # the bound's slack (0.04 m median over this sample)
+
+
+def test_pedestal_clearance_over_a_swing_is_the_nearest_of_its_configurations():
+    from twin.model.geometry import load_preset
+    from twin.model.kinematics import ConeKinematics
+
+    kin = ConeKinematics(load_preset("cad_1p04kg").geometry, 1.35)
+    wc = Workcell()
+    apex = np.array([0.4, -0.4, 1.26])
+    psi = kin.psi_for_lean(0.25, 1.26, 0.0)
+    swing = pedestal_clearance(kin, wc, apex, psi, 0.25, -0.25, n_phi=5)
+    each = [object_distance(kin.configuration(apex, psi + kin.heading_change(0.25, f, 1.26), f), kin.geometry, wc)
+            for f in np.linspace(0.25, -0.25, 5)]
+    assert swing == min(each)
+    assert pedestal_clearance(kin, dataclasses.replace(wc, pedestal_half_size=None), apex, psi, 0.25, -0.25) == math.inf

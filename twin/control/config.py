@@ -38,6 +38,13 @@ class Workcell:
     # s, how far the arm's joints trail the servo setpoint (its joint servo); the stream is fed ahead by the
     # servoj lag plus this. The twin's arm: about 10 ms (measured); a UR10's own tracking, to be measured there
     arm_lag: float = 0.01
+    #: m, the half extents along world x and y of what the arm stands on (a box centred under the base, from the
+    #: floor up: the twin's pedestal, SceneConfig.pedestal_half_size); None: nothing on the floor to keep clear of
+    pedestal_half_size: tuple[float, float] | None = (0.15, 0.15)
+    #: m, the nearest the object (rim and rod) may be planned to come to that box (twin.control.workspace):
+    #: a walk that would come nearer stops (the controller, at the zero before) or is refused (before any motion).
+    #: In the twin a 100-step walk's rim ran into the pedestal's corner unnoticed and the rocking collapsed
+    pedestal_margin: float = 0.03
 
     def __post_init__(self):
         object.__setattr__(self, "base_position", finite_tuple(self.base_position, 3, "workcell base_position"))
@@ -53,6 +60,15 @@ class Workcell:
             raise ValueError(f"workcell cage_clearance must be in [0, 0.2) m, got {self.cage_clearance!r}")
         if not (math.isfinite(self.arm_lag) and 0.0 <= self.arm_lag < 0.5):
             raise ValueError(f"workcell arm_lag must be in [0, 0.5) s, got {self.arm_lag!r}")
+        if self.pedestal_half_size is not None:
+            hs = finite_tuple(self.pedestal_half_size, 2, "workcell pedestal_half_size")
+            if min(hs) <= 0:
+                raise ValueError(f"workcell pedestal_half_size must be two positive half extents (m) or absent, "
+                                 f"got {self.pedestal_half_size!r}")
+            object.__setattr__(self, "pedestal_half_size", hs)
+        if not (isinstance(self.pedestal_margin, (int, float)) and not isinstance(self.pedestal_margin, bool)
+                and math.isfinite(self.pedestal_margin) and 0.0 <= self.pedestal_margin < 1.0):
+            raise ValueError(f"workcell pedestal_margin must be in [0, 1) m, got {self.pedestal_margin!r}")
 
     def world_from_base(self) -> np.ndarray:
         c, s = math.cos(self.base_yaw), math.sin(self.base_yaw)

@@ -46,8 +46,9 @@ import numpy as np
 
 from twin.control.config import ControllerConfig, stream_lead
 from twin.control.phases import ControllerResult, NullLog, Phase, RunLog, StopReason
-from twin.control.relocation import JointPathPlanner, Relocation, Unreachable
+from twin.control.relocation import JointPathPlanner, Relocation, Unreachable, bar_roll
 from twin.control import supervision
+from twin.control.workspace import pedestal_clearance
 from twin.estimation.heading import HeadingTracker, heading_at_sample
 from twin.estimation.estimator import EstimatorConfig, RockingEstimate, RockingEstimator
 from twin.estimation.mount import MountConfig
@@ -141,6 +142,9 @@ class RockWalkController:
         self.move_end: float | None = None
         self.est: RockingEstimate | None = None
         self.psi = 0.0  # tracked heading, rad
+        self._psi_zero, self._zero_phi = 0.0, 0.0  # heading and rocking angle at the last zero taken
+        self._last_now: float | None = None  # the clock at the last step, and the gap since the one before
+        self._loop_gap = 0.0
         self._psi_t: float | None = None
         self.heading = HeadingTracker(self.estimator.r_bs) if cfg.heading_source == "imu" else None
         self.last_sample_host: float | None = None  # host time of the newest sample delivered
@@ -240,6 +244,8 @@ class RockWalkController:
         t0 = time.perf_counter()
         self.state = state
         now = self.clock.now()
+        self._loop_gap = now - self._last_now if self._last_now is not None else 0.0
+        self._last_now = now
         if self.q_hold is None:
             self._begin(state, now)
         if self.phase in (Phase.FINISH, Phase.ABORT):
@@ -352,8 +358,14 @@ class RockWalkController:
     # ---- supervision ---------------------------------------------------------------------------------------
     def _supervise(self, now: float) -> None:
         """twin.control.supervision.supervise on the run state: a stop it calls for is made."""
+        last_sample = self.last_sample_host
+        if last_sample is not None and self._loop_gap > self.config.supervisor.imu_timeout:
+            # this loop itself stalled (a descheduled or SIGSTOPped host): the IMU reader stalled with it, and the
+            # silence counts from this loop's last look, so the robot's own account of the stall (a fault its
+            # program raised meanwhile) is read first; a sensor that is really silent is stopped for next period
+            last_sample = max(last_sample, now - self._loop_gap)
         verdict = supervision.supervise(now, self.config.supervisor, phase=self.phase, t_begin=self.t_begin,
-                                        last_sample=self.last_sample_host, est=self.est, theta_eq=self.theta_eq,
+                                        last_sample=last_sample, est=self.est, theta_eq=self.theta_eq,
                                         t_last_zero=self.t_last_zero, period_free=self.period_free,
                                         running=self._running(), last=self._last_move(), lag=self.lag)
         if verdict is not None:
@@ -402,6 +414,7 @@ class RockWalkController:
         if self.phase is Phase.WALK:
             self._track_ab(amp)
         psi_zero = self.psi + (est.psi_dot * (ev.t_zero_host - now) if est is not None else 0.0)
+        self._psi_zero, self._zero_phi = psi_zero, phi  # the relocation's rim check (_checked_plan)
         # where the rod touches the ring now: the holding force turns as the object rocks, and the rod rolls
         # round the ring with it, so the apex is found again from the hole's centre at every zero
         self.apex_w = apex_w = self._apex_from_hole(self.hole_world(self.tool_hold), psi_zero, phi)
@@ -481,6 +494,8 @@ class RockWalkController:
                           push_mass=gait.move.push_mass if gait.move.push_offset else 0.0,
                           clearance=self.config.workcell.cage_clearance, tool_rot0=self.tool_hold[:3, :3].copy(),
                           tool_yaw=turn + gait.move.tool_turn * (angle - turn))
+        if gait.move.bar_radial and gait.kind != "paper":
+            move.tool_roll = bar_roll(move, self.t_wb)
         if self.config.planning == "background":
             self._plan_in_background(move, contact_w)
             return
@@ -495,7 +510,7 @@ class RockWalkController:
         self.move = move
         rec = {"index": move.index, "t_zero": move.t_zero, "t_start": move.t_start, "duration": move.duration,
                "angle": move.angle, "delta": move.delta, "turn": move.turn, "amplitude": move.amplitude,
-               "ab_tracked": self.ab_eff,
+               "ab_tracked": self.ab_eff, "pedestal_clearance": move.pedestal_clearance, "tool_roll": move.tool_roll,
                "apex_start": move.apex0.tolist(), "apex_end": move.apex_end().tolist(),
                "contact": contact_w.tolist(), "pivot": move.pivot.tolist()}
         self.result.relocations.append(rec)
@@ -552,7 +567,8 @@ class RockWalkController:
             from concurrent.futures import ThreadPoolExecutor
 
             self._planning_pool = ThreadPoolExecutor(max_workers=1, thread_name_prefix="relocation-planner")
-        future = self._planning_pool.submit(self.planner.plan, move, self.q_hold.copy())
+        future = self._planning_pool.submit(self._checked_plan, move, self.q_hold.copy(), self.kin_eff,
+                                            self._zero_phi, self._psi_zero)
         self._pending = (future, move, move.duration, contact_w)
 
     def _adopt_plan(self, now: float) -> None:
@@ -576,7 +592,34 @@ class RockWalkController:
         """The move's joint path and duration (twin.control.relocation.JointPathPlanner); False (and a
         WORKSPACE stop) when it cannot be made."""
         asked = move.duration
-        return self._planned(move, asked, lambda: self.planner.plan(move, self.q_hold), None)
+        return self._planned(move, asked, lambda: self._checked_plan(move, self.q_hold, self.kin_eff, self._zero_phi,
+                                                                          self._psi_zero),
+                             None)
+
+    def _checked_plan(self, move: Relocation, q_hold: np.ndarray, kin, phi: float, psi_zero: float) -> bool:
+        """The object's clearance of the pedestal over the swing after the move (Unreachable if under the workcell's
+        margin), then the joint path (JointPathPlanner.plan: True if stretched). `kin`: the caged point's kinematics
+        and `phi`, `psi_zero` the zero's rocking angle and heading when the move was made (a background plan runs
+        while they change)."""
+        w = self.config.workcell
+        if w.pedestal_half_size is not None:
+            gait = self.config.gait
+            # the next swing, with a margin: from the zero's side, past the arrival by the counter-roll (about 0.6
+            # of the relocation, docs/gait.md), to as far on the other side
+            lim = max(move.amplitude, gait.rock) + 0.6 * abs(move.delta)
+            side = 1.0 if phi > 0 else -1.0
+            end = move.apex_end()
+            apex = np.array([end[0], end[1], gait.hee])
+            h = gait.hee
+            psi_end = psi_zero + move.angle
+            psi_from = psi_end + kin.heading_change(phi, side * lim, h)
+            clear = pedestal_clearance(kin, w, apex, psi_from, side * lim, -side * lim)
+            move.pedestal_clearance = clear
+            if clear < w.pedestal_margin:
+                raise Unreachable(f"the object would pass {100 * clear:.1f} cm from the robot's pedestal in the "
+                                  f"swing after relocation {move.index} (margin {100 * w.pedestal_margin:.0f} cm): "
+                                  "walking stopped, the apex held")
+        return self.planner.plan(move, q_hold)
 
     def _planned(self, move: Relocation, asked: float, plan, t: float | None) -> bool:
         """The outcome of a plan (`plan()`: the planner's call, or the background plan's result): a WORKSPACE stop
@@ -641,6 +684,7 @@ class RockWalkController:
                           push_mass=gait.move.push_mass if gait.move.push_offset else 0.0,
                           clearance=self.config.workcell.cage_clearance, tool_rot0=self.tool_hold[:3, :3].copy(),
                           tool_yaw=gait.move.tool_turn * angle)
+        self._psi_zero, self._zero_phi = self.psi, 0.0  # from rest: the pedestal check's swing (_checked_plan)
         if self._plan(move):
             move.t_start = max(move.t_start, self.clock.now() + self.lag)  # planning took wall time (live)
             self.move = move

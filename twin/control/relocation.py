@@ -51,6 +51,8 @@ class Relocation:
     tool_rot0: np.ndarray  # (3, 3) base frame
     tool_yaw: float  # rad
     q_path: Any = None  # joint path over the move's time fraction (a cubic spline through IK samples)
+    pedestal_clearance: float = math.inf  # m, the object's nearest planned approach to the pedestal after it
+    tool_roll: float = 0.0  # rad, the cage's turn about the rod's axis over the move (MoveConfig.bar_radial)
 
     @property
     def t_end(self) -> float:
@@ -88,6 +90,28 @@ class Relocation:
         return self.q_path(u)
 
 
+def axis_rotation(axis, angle: float) -> np.ndarray:
+    """The rotation by `angle` about the unit vector along `axis` (Rodrigues)."""
+    k = np.asarray(axis, dtype=float)
+    k = k / np.linalg.norm(k)
+    K = np.array([[0.0, -k[2], k[1]], [k[2], 0.0, -k[0]], [-k[1], k[0], 0.0]])
+    return np.eye(3) + math.sin(angle) * K + (1.0 - math.cos(angle)) * (K @ K)
+
+
+def bar_roll(move: Relocation, world_from_base: np.ndarray, limit: float = math.radians(10.0)) -> float:
+    """The turn about the rod that brings the cage's bar (tool0's z) at the move's end to point away from the base
+    in the horizontal (MoveConfig.bar_radial), within +-limit a move; for a rod near the vertical a turn about it
+    turns the bar's horizontal direction by about as much, and the next move corrects the rest. Away from the base
+    as seen at the move's midpoint, on the walk's mean line: its ends alternate across the zigzag (0.24 m wide at
+    20 deg), and aiming at them turned the cage back and forth by 4-10 deg a step."""
+    bar_b = (rz(move.tool_yaw) @ move.tool_rot0)[:, 2]
+    bar = world_from_base[:3, :3] @ bar_b
+    hole = 0.5 * (move.hole_at(0.0) + move.hole_at(1.0))
+    radial = math.atan2(hole[1] - world_from_base[1, 3], hole[0] - world_from_base[0, 3])
+    d = math.atan2(math.sin(radial - math.atan2(bar[1], bar[0])), math.cos(radial - math.atan2(bar[1], bar[0])))
+    return max(-limit, min(limit, d))
+
+
 class Unreachable(Exception):
     """The relocation cannot be made: out of the arm's reach, no IK, or an IK branch flip along the path."""
 
@@ -117,7 +141,10 @@ class JointPathPlanner:
 
     def tool(self, move: Relocation, u: float) -> np.ndarray:
         """tool0 in the base frame at time fraction u of a move."""
-        rot = rz(move.tool_yaw * minimum_jerk(u)[0]) @ move.tool_rot0
+        s = minimum_jerk(u)[0]
+        rot = rz(move.tool_yaw * s) @ move.tool_rot0
+        if move.tool_roll:  # about the rod's axis (turned with the object by the move's angle), in the base frame
+            rot = axis_rotation(self.t_bw[:3, :3] @ (rz(move.angle * s) @ move.rod0), move.tool_roll * s) @ rot
         out = np.eye(4)
         out[:3, :3] = rot
         out[:3, 3] = self.base(move.hole_at(u)) - rot @ self.tcp

@@ -5,6 +5,13 @@ by up to `swing` on either side (the zigzag: about 3 cm a side at Table I row 1,
 every apex position on that band, at the gait's height, with the tool in its start orientation (the controller
 keeps it, apart from the steering turns), must have an IK solution with tool0 within `reach` of the shoulder.
 The controller checks each relocation again before it makes it (twin.control.controller).
+
+The object must also keep clear of what the arm stands on (Workcell.pedestal_half_size: a box from the floor up,
+centred under the base): its rim, a circle of radius R about the disk centre (twin.model.kinematics), sweeps the
+floor a rim radius or more behind the apex foot, and in the twin a long walk's rim ran into the pedestal's corner
+at the end of its way. `pedestal_clearance` is the object's (rim and rod) nearest approach to that box over a swing (the model's
+configurations, exactly), which the controller checks at every zero and the pre-motion check
+along the predicted walk.
 """
 from __future__ import annotations
 
@@ -76,4 +83,125 @@ def first_unreachable(workcell: Workcell, tool_start: np.ndarray, q_start, apex_
     return None
 
 
-__all__ = ["expected_path", "first_unreachable"]
+#: rim points sampled round the circle (a 0.35 m rim: 31 mm apart, the sagitta between two 0.3 mm)
+RIM_SAMPLES = 72
+
+
+def rim_points(conf, rim_radius: float, n: int = RIM_SAMPLES) -> np.ndarray:
+    """(n, 3) world points on the rim circle of a configuration (twin.model.kinematics.Configuration: the base
+    circle of radius R about the disk centre, in the body's x-y plane)."""
+    a = np.linspace(0.0, 2.0 * math.pi, n, endpoint=False)
+    body = np.stack([rim_radius * np.cos(a), rim_radius * np.sin(a), np.zeros(n)], axis=1)
+    return body @ np.asarray(conf.rotation).T + np.asarray(conf.disk_centre)
+
+
+def _segment_distances(pts: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """(m, n) distances from points pts (m, 2) to the segments a[j] -> b[j] ((n, 2) each)."""
+    d = b - a
+    dd = np.maximum(np.einsum("ij,ij->i", d, d), 1e-300)
+    rel = pts[:, None, :] - a[None, :, :]
+    u = np.clip(np.einsum("mnj,nj->mn", rel, d) / dd, 0.0, 1.0)
+    return np.linalg.norm(rel - u[..., None] * d[None, :, :], axis=2)
+
+
+def _crossings(a, b, c, d) -> bool:
+    """Does any segment a[i] -> b[i] cross any segment c[j] -> d[j] (2D, proper or touching)?"""
+    def orient(p, q, r):  # sign of the turn p -> q -> r, broadcast to (i, j)
+        return np.sign((q[..., 0] - p[..., 0]) * (r[..., 1] - p[..., 1]) - (q[..., 1] - p[..., 1]) * (r[..., 0] - p[..., 0]))
+
+    A, B, C, D = a[:, None, :], b[:, None, :], c[None, :, :], d[None, :, :]
+    o1, o2 = orient(A, B, C), orient(A, B, D)
+    o3, o4 = orient(C, D, A), orient(C, D, B)
+    return bool(np.any((o1 * o2 <= 0) & (o3 * o4 <= 0) & ~((o1 == 0) & (o2 == 0))))
+
+
+def box_distance(points, workcell: Workcell, *, closed: bool = True) -> float:
+    """The horizontal distance between the pedestal box (Workcell.pedestal_half_size about the base's x-y, from
+    the floor up to the base) and a flat shape: the convex region whose boundary is `points` ((n, 3), in order
+    round it: world x, y and the height above the floor; the rim's disk), or with closed=False the polyline
+    through them (the rod). Negative: they overlap, by about that much (0 where only edges cross). The box stands
+    from the floor up, above any part of the object checked here, so this is the 3D distance too. inf without a
+    pedestal or with the whole shape above the box."""
+    hs = workcell.pedestal_half_size
+    if hs is None:
+        return math.inf
+    pts = np.asarray(points, dtype=float).reshape(-1, 3)
+    bx, by, bz = workcell.base_position
+    if not np.any(pts[:, 2] < bz - workcell.floor_height):
+        return math.inf
+    xy = pts[:, :2] - np.array([bx, by])
+    hx, hy = hs
+    ex, ey = np.abs(xy[:, 0]) - hx, np.abs(xy[:, 1]) - hy  # > 0: outside the box along x / y
+    corners = np.array([[hx, hy], [-hx, hy], [-hx, -hy], [hx, -hy]])
+    a, b = (xy, np.roll(xy, -1, axis=0)) if closed else (xy[:-1], xy[1:])  # the shape's edges
+    to_edges = _segment_distances(corners, a, b).min(axis=1)  # each corner's distance to the shape's boundary
+    corner_in = np.zeros(4, dtype=bool)
+    if closed and len(xy) >= 3:  # a corner inside the convex shape: on the inner side of every edge
+        cross = (b[:, 0] - a[:, 0])[None, :] * (corners[:, 1:2] - a[:, 1][None, :]) - \
+            (b[:, 1] - a[:, 1])[None, :] * (corners[:, 0:1] - a[:, 0][None, :])
+        corner_in = np.all(cross >= 0, axis=1) | np.all(cross <= 0, axis=1)
+    point_in = (ex <= 0) & (ey <= 0)
+    if point_in.any() or corner_in.any():
+        depth_pts = -np.maximum(ex, ey)[point_in]  # how far inside the box the shape's boundary points are
+        depth = max(float(depth_pts.max()) if depth_pts.size else 0.0,
+                    float(to_edges[corner_in].max()) if corner_in.any() else 0.0)
+        return -depth
+    if _crossings(a, b, corners, np.roll(corners, -1, axis=0)):
+        return 0.0  # edges cross with no vertex inside (a thin overlap)
+    outside = np.hypot(np.maximum(ex, 0.0), np.maximum(ey, 0.0))  # the shape's points to the box
+    return float(min(outside.min(), to_edges.min()))
+
+
+def object_distance(conf, geometry, workcell: Workcell, n: int = RIM_SAMPLES) -> float:
+    """A lower bound on the object's distance from the pedestal box at a configuration
+    (twin.model.kinematics.Configuration; its z the height above the floor): the distance of the convex hull of
+    the rim and the rod from B up to the box's top, less the thicker of the rod and the rim tube. The object's
+    other parts (the twin's two supports from the rim to the rod, twin/sim/object_urdf.py) lie inside that hull;
+    so does the disk. Exact where the rim or the rod is nearest; over by at most the hull's thin wedges
+    between the rod and the rim."""
+    if workcell.pedestal_half_size is None:
+        return math.inf
+    from scipy.spatial import ConvexHull
+
+    rot, centre = np.asarray(conf.rotation), np.asarray(conf.disk_centre)
+    rim = rim_points(conf, geometry.rim_radius, n)
+    b = centre + rot @ geometry.b_body
+    u = rot @ geometry.rod_direction
+    top = workcell.base_position[2] - workcell.floor_height
+    length = geometry.rod_length
+    if u[2] > 1e-9:
+        length = min(length, max((top - b[2]) / u[2], 0.0))
+    rod = b + np.linspace(0.0, length, 9)[:, None] * u
+    pts = np.vstack([rim, rod])
+    hull = ConvexHull(pts[:, :2]).vertices  # counter-clockwise
+    thick = 0.5 * max(geometry.rim_tube_diameter, geometry.rod_diameter)
+    d = box_distance(pts[hull], workcell) - thick
+    if length < geometry.rod_length:  # the rod above the box's top: its points' 3D distance to the box
+        hx, hy = workcell.pedestal_half_size
+        bx, by = workcell.base_position[:2]
+        up = b + np.linspace(length, geometry.rod_length, 33)[:, None] * u
+        ex = np.maximum(np.abs(up[:, 0] - bx) - hx, 0.0)
+        ey = np.maximum(np.abs(up[:, 1] - by) - hy, 0.0)
+        ez = np.maximum(up[:, 2] - top, 0.0)
+        d = min(d, float(np.sqrt(ex * ex + ey * ey + ez * ez).min()) - 0.5 * geometry.rod_diameter)
+    return d
+
+
+def pedestal_clearance(kin, workcell: Workcell, apex_w, psi: float, phi_from: float, phi_to: float, *,
+                       n_phi: int = 9) -> float:
+    """The object's nearest approach to the pedestal box (object_distance) while it rolls with its apex held at
+    `apex_w` (world x, y; z the apex height above the floor) from rocking angle phi_from (heading psi there) to
+    phi_to: n_phi configurations along the leaf (psi from the rolling kinematics, ConeKinematics.heading_change)."""
+    if workcell.pedestal_half_size is None:
+        return math.inf
+    apex = np.asarray(apex_w, dtype=float).reshape(3)
+    h = float(apex[2])
+    best = math.inf
+    for phi in np.linspace(phi_from, phi_to, n_phi):
+        psi_k = psi + kin.heading_change(phi_from, float(phi), h)
+        best = min(best, object_distance(kin.configuration(apex, psi_k, float(phi)), kin.geometry, workcell))
+    return best
+
+
+__all__ = ["RIM_SAMPLES", "box_distance", "expected_path", "first_unreachable", "object_distance", "pedestal_clearance",
+           "rim_points"]

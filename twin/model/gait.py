@@ -89,8 +89,16 @@ class MoveConfig:
     # the rod along its axis: the rod slides through the ring and the object's tilt drifts (row 1, 40 steps:
     # 0 -> the caged point 37 mm further from B, tilt -4.8 deg; 1 -> 15 mm nearer, +1.6 deg; measured in the twin)
     tool_turn: float = 0.0
+    # roll the cage about the rod with each move so that its bar (tool0 -> the hole) keeps pointing away from the
+    # robot's base (twin.control.relocation.bar_roll): with the bar's direction fixed, a walk across the robot's
+    # front turns the arm's plane about 80 deg under it, and past x = 0.3 m the wrist nears its singularity (wrist
+    # 2 at -160 deg): wrist 1 then needs more than its cap, the moves get stretched and pump less, and the
+    # amplitude collapses (docs/gait.md: the 100-step walk collapsed at step 88 without it, completes with it)
+    bar_radial: bool = True
 
     def __post_init__(self):
+        if not isinstance(self.bar_radial, bool):
+            raise ValueError(f"gait move bar_radial must be true or false, got {self.bar_radial!r}")
         if self.path not in PATHS:
             raise ValueError(f"gait move path must be one of {PATHS}, got {self.path!r}")
         _finite("move duration (s)", self.duration, 0.05, 2.0)

@@ -95,6 +95,7 @@ class PredictedGait:
     apex_trace: np.ndarray  # (n, 3)
     stopped_because: str
     centre0: np.ndarray | None = None  # (3,) the disk centre at the release
+    psi: np.ndarray | None = None  # rad, the heading along the dense trace (t)
 
     @property
     def waypoints(self) -> np.ndarray:
@@ -259,7 +260,7 @@ def predict(gait: GaitConfig, *, preset: ObjectPreset | str | None = None, dampi
     t = 0.0
     y = np.array([psi0, phi0, 0.0])
     centre0 = kin.configuration(apex, psi0, phi0).disk_centre
-    traces_t, traces_phi, traces_apex = [], [], []
+    traces_t, traces_phi, traces_apex, traces_psi = [], [], [], []
 
     def record(seg: _Swing, t_a: float, t_b: float, apex_fn):
         if t_b <= t_a:
@@ -268,6 +269,7 @@ def predict(gait: GaitConfig, *, preset: ObjectPreset | str | None = None, dampi
         ys = seg.sol.sol(ts)
         traces_t.append(ts)
         traces_phi.append(ys[1])
+        traces_psi.append(ys[0])
         traces_apex.append(np.array([apex_fn(tt)[0] for tt in ts]))
 
     steps: list[PredictedStep] = []
@@ -331,7 +333,7 @@ def predict(gait: GaitConfig, *, preset: ObjectPreset | str | None = None, dampi
     cat = (lambda xs, shape: np.concatenate(xs) if xs else np.zeros(shape))
     return PredictedGait(gait=gait, damping=damping, steps=tuple(steps), step_map=smap, t=cat(traces_t, (0,)),
                          phi=cat(traces_phi, (0,)), apex_trace=cat(traces_apex, (0, 3)), stopped_because=stopped,
-                         centre0=centre0)
+                         centre0=centre0, psi=cat(traces_psi, (0,)))
 
 
 __all__ = ["PredictedGait", "PredictedStep", "fit_step_map", "model_for", "predict"]

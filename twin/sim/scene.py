@@ -209,7 +209,8 @@ class Scene:
         cfg, c = self.config, self.client
         bx, by, bz = (float(v) for v in cfg.arm_base_position)
         if cfg.pedestal and bz > 0.01:
-            half = [0.15, 0.15, bz / 2]
+            hx, hy = (float(v) for v in cfg.pedestal_half_size)
+            half = [hx, hy, bz / 2]
             col = p.createCollisionShape(p.GEOM_BOX, halfExtents=half, physicsClientId=c)
             vis = p.createVisualShape(p.GEOM_BOX, halfExtents=half, rgbaColor=[0.3, 0.3, 0.3, 1], physicsClientId=c)
             self.pedestal = p.createMultiBody(0, col, vis, basePosition=[bx, by, bz / 2], physicsClientId=c)

@@ -58,6 +58,7 @@ class SceneConfig:
     arm_base_position: tuple[float, float, float] = (0.0, -0.9, 1.0)
     arm_base_yaw: float = math.pi / 2  # rad; +pi/2 points the base x axis along world +y (towards the walk)
     pedestal: bool = True  # a box under the base, from the floor to arm_base_position z
+    pedestal_half_size: tuple[float, float] = (0.15, 0.15)  # m, the box's half extents along world x and y
     # the cage (urdf/end_effector.urdf's geometry is generated from these numbers)
     cage_hole_diameter: float = 0.06  # m, docs/sources.md s2
     cage_standoff: float = 0.2  # m, hole centre distance from the tool0 flange along tool z
@@ -141,6 +142,10 @@ class SceneConfig:
             raise ValueError("arm_base_position z must be >= 0 (the floor is z = 0)")
         if not math.isfinite(self.arm_base_yaw):
             raise ValueError(f"arm_base_yaw must be finite (rad), got {self.arm_base_yaw!r}")
+        hs = finite_tuple(self.pedestal_half_size, 2, "pedestal_half_size (m)")
+        if min(hs) <= 0:
+            raise ValueError(f"pedestal_half_size must be two positive half extents (m), got {self.pedestal_half_size!r}")
+        object.__setattr__(self, "pedestal_half_size", hs)
 
     def with_(self, **changes) -> "SceneConfig":
         return replace(self, **changes)
