@@ -32,13 +32,16 @@ WALKS: dict[str, Walk] = {
                       what="AB 1.30 m, hee 1.20 m, 12 deg"),
     # 100 steps straight along the front of the robot (about 1.4 m at 14 mm a step), where the reach band is
     # widest: a turning walk cannot stay in reach for 100 steps (each turn also jogs A' sideways by about |GA'|
-    # times the turn, so its circle is about 1 m across whatever the turn rate: docs/gait.md)
-    "straight100": Walk("default", {"steps": 100}, start_xy=(-0.72, -0.45),
-                        what="row 1, 100 steps straight across the robot's front (y = -0.45 m)"),
+    # times the turn, so its circle is about 1 m across whatever the turn rate: docs/gait.md). At y = -0.15 m:
+    # the disk trails the apex by up to about 1.2 m and reaches 0.35 m to its side, and from y = -0.45 m (the
+    # walk's start before) its rim ran into the pedestal's corner at x = -0.15 m once the apex passed x = 0.5 m
+    # (Workcell.pedestal_half_size: the controller now stops before that)
+    "straight100": Walk("default", {"steps": 100}, start_xy=(-0.72, -0.15),
+                        what="row 1, 100 steps straight across the robot's front (y = -0.15 m)"),
     # the same with brisk's caps (0.5 of the joint maxima, 0.7 m/s; the default move): in front of the robot's
     # base the default caps stretch the moves, which then pump less (docs/gait.md: the default walk collapses)
     "straight100-caps": Walk("default", {"steps": 100, "speed_fraction": 0.5, "tcp_speed_max": 0.7},
-                             start_xy=(-0.72, -0.45),
+                             start_xy=(-0.72, -0.15),
                              what="row 1, 100 steps straight across the robot's front, brisk's caps"),
     "swing-up": Walk("default", {"start": "swing-up"}, what="row 1 from rest, swung up by the arm"),
 }

@@ -135,6 +135,10 @@ def box_distance(points, workcell: Workcell, *, closed: bool = True) -> float:
     corners = np.array([[hx, hy], [-hx, hy], [-hx, -hy], [hx, -hy]])
     a, b = (xy, np.roll(xy, -1, axis=0)) if closed else (xy[:-1], xy[1:])  # the shape's edges
     to_edges = _segment_distances(corners, a, b).min(axis=1)  # each corner's distance to the shape's boundary
+    outside = np.hypot(np.maximum(ex, 0.0), np.maximum(ey, 0.0))  # the shape's points to the box
+    if float(np.max(xy[:, 0])) < -hx or float(np.min(xy[:, 0])) > hx or float(np.max(xy[:, 1])) < -hy or \
+            float(np.min(xy[:, 1])) > hy:  # the shape's bounding box clear of the box: they cannot overlap
+        return float(min(outside.min(), to_edges.min()))
     corner_in = np.zeros(4, dtype=bool)
     if closed and len(xy) >= 3:  # a corner inside the convex shape: on the inner side of every edge
         cross = (b[:, 0] - a[:, 0])[None, :] * (corners[:, 1:2] - a[:, 1][None, :]) - \
@@ -148,7 +152,6 @@ def box_distance(points, workcell: Workcell, *, closed: bool = True) -> float:
         return -depth
     if _crossings(a, b, corners, np.roll(corners, -1, axis=0)):
         return 0.0  # edges cross with no vertex inside (a thin overlap)
-    outside = np.hypot(np.maximum(ex, 0.0), np.maximum(ey, 0.0))  # the shape's points to the box
     return float(min(outside.min(), to_edges.min()))
 
 
