@@ -70,7 +70,9 @@ def test_start_xy_reaches_the_dry_run():
     assert dry_run_config(specs(_cfg())[0]).start_xy is None
     # a gait with its own start: a different run (its digest), the start reaching the dry run through the gait
     own = specs(_cfg(sweep={"gait": "fast", "steps": 2}))[0]
-    assert tuple(own.gait["start_xy"]) == (-0.45, -0.32)
+    from twin.model.gait import load_gait
+
+    assert tuple(own.gait["start_xy"]) == load_gait("fast").start_xy == (-0.55, -0.12)
 
 
 @pytest.mark.parametrize("raw, words", [
