@@ -145,6 +145,7 @@ class RockWalkController:
         self._psi_zero, self._zero_phi = 0.0, 0.0  # heading and rocking angle at the last zero taken
         self._last_now: float | None = None  # the clock at the last step, and the gap since the one before
         self._loop_gap = 0.0
+        self._woke_at: float | None = None  # the clock when the loop last woke from a stall longer than the IMU limit
         self._psi_t: float | None = None
         self.heading = HeadingTracker(self.estimator.r_bs) if cfg.heading_source == "imu" else None
         self.last_sample_host: float | None = None  # host time of the newest sample delivered
@@ -358,12 +359,15 @@ class RockWalkController:
     # ---- supervision ---------------------------------------------------------------------------------------
     def _supervise(self, now: float) -> None:
         """twin.control.supervision.supervise on the run state: a stop it calls for is made."""
+        if self._loop_gap > self.config.supervisor.imu_timeout:
+            # this loop itself stalled (a descheduled or SIGSTOPped host): the IMU reader stalled with it, so the
+            # silence counts again from the wake, and the robot's own account of the stall (a fault its program
+            # raised meanwhile, in the packages waiting in the socket) is read first; a sensor that is really
+            # silent is stopped one silence limit after the wake
+            self._woke_at = now
         last_sample = self.last_sample_host
-        if last_sample is not None and self._loop_gap > self.config.supervisor.imu_timeout:
-            # this loop itself stalled (a descheduled or SIGSTOPped host): the IMU reader stalled with it, and the
-            # silence counts from this loop's last look, so the robot's own account of the stall (a fault its
-            # program raised meanwhile) is read first; a sensor that is really silent is stopped for next period
-            last_sample = max(last_sample, now - self._loop_gap)
+        if last_sample is not None and self._woke_at is not None:
+            last_sample = max(last_sample, self._woke_at)
         verdict = supervision.supervise(now, self.config.supervisor, phase=self.phase, t_begin=self.t_begin,
                                         last_sample=last_sample, est=self.est, theta_eq=self.theta_eq,
                                         t_last_zero=self.t_last_zero, period_free=self.period_free,
