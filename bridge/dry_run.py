@@ -181,8 +181,7 @@ def twin_workcell(scene_cfg: SceneConfig) -> Workcell:
     return Workcell(base_position=scene_cfg.arm_base_position, base_yaw=scene_cfg.arm_base_yaw,
                     tcp_offset=(0.0, 0.0, scene_cfg.cage_standoff),
                     cage_clearance=0.5 * (scene_cfg.cage_hole_diameter - rod_d), floor_height=0.0,
-                    pedestal_half_size=(scene_cfg.pedestal_half_size
-                                        if scene_cfg.pedestal and scene_cfg.arm_base_position[2] > 0.01 else None))
+                    pedestal_half_size=scene_cfg.pedestal_half_size if scene_cfg.has_pedestal else None)
 
 
 def twin_controller_config(gait: GaitConfig, scene_cfg: SceneConfig) -> ControllerConfig:

@@ -142,9 +142,7 @@ class RockWalkController:
         self.move_end: float | None = None
         self.est: RockingEstimate | None = None
         self.psi = 0.0  # tracked heading, rad
-        self._psi_zero, self._zero_phi = 0.0, 0.0  # heading and rocking angle at the last zero taken
-        self._last_now: float | None = None  # the clock at the last step, and the gap since the one before
-        self._loop_gap = 0.0
+        self._last_now: float | None = None  # the clock at the last step
         self._woke_at: float | None = None  # the clock when the loop last woke from a stall longer than the IMU limit
         self._psi_t: float | None = None
         self.heading = HeadingTracker(self.estimator.r_bs) if cfg.heading_source == "imu" else None
@@ -245,7 +243,12 @@ class RockWalkController:
         t0 = time.perf_counter()
         self.state = state
         now = self.clock.now()
-        self._loop_gap = now - self._last_now if self._last_now is not None else 0.0
+        if self._last_now is not None and now - self._last_now > self.config.supervisor.imu_timeout:
+            # this loop itself stalled (a descheduled or SIGSTOPped host): the IMU reader stalled with it, so the
+            # silence counts again from the wake (_supervise), and the robot's own account of the stall (a fault its
+            # program raised meanwhile, in the packages waiting in the socket) is read first; a sensor that is
+            # really silent is stopped one silence limit after the wake
+            self._woke_at = now
         self._last_now = now
         if self.q_hold is None:
             self._begin(state, now)
@@ -359,12 +362,6 @@ class RockWalkController:
     # ---- supervision ---------------------------------------------------------------------------------------
     def _supervise(self, now: float) -> None:
         """twin.control.supervision.supervise on the run state: a stop it calls for is made."""
-        if self._loop_gap > self.config.supervisor.imu_timeout:
-            # this loop itself stalled (a descheduled or SIGSTOPped host): the IMU reader stalled with it, so the
-            # silence counts again from the wake, and the robot's own account of the stall (a fault its program
-            # raised meanwhile, in the packages waiting in the socket) is read first; a sensor that is really
-            # silent is stopped one silence limit after the wake
-            self._woke_at = now
         last_sample = self.last_sample_host
         if last_sample is not None and self._woke_at is not None:
             last_sample = max(last_sample, self._woke_at)
@@ -418,7 +415,6 @@ class RockWalkController:
         if self.phase is Phase.WALK:
             self._track_ab(amp)
         psi_zero = self.psi + (est.psi_dot * (ev.t_zero_host - now) if est is not None else 0.0)
-        self._psi_zero, self._zero_phi = psi_zero, phi  # the relocation's rim check (_checked_plan)
         # where the rod touches the ring now: the holding force turns as the object rocks, and the rod rolls
         # round the ring with it, so the apex is found again from the hole's centre at every zero
         self.apex_w = apex_w = self._apex_from_hole(self.hole_world(self.tool_hold), psi_zero, phi)
@@ -501,9 +497,9 @@ class RockWalkController:
         if gait.move.bar_radial and gait.kind != "paper":
             move.tool_roll = bar_roll(move, self.t_wb)
         if self.config.planning == "background":
-            self._plan_in_background(move, contact_w)
+            self._plan_in_background(move, contact_w, phi, psi_zero)
             return
-        if not self._plan(move):
+        if not self._plan(move, phi, psi_zero):
             return
         self._start_move(move, contact_w, now)
 
@@ -564,15 +560,14 @@ class RockWalkController:
     def _tool(self, move: Relocation, u: float) -> np.ndarray:
         return self.planner.tool(move, u)
 
-    def _plan_in_background(self, move: Relocation, contact_w: np.ndarray) -> None:
+    def _plan_in_background(self, move: Relocation, contact_w: np.ndarray, phi: float, psi: float) -> None:
         """config.planning == "background": the joint path is solved in a worker thread (the planner's inputs are
         the move and the held joints, nothing it shares with the periods); _adopt_plan takes it when ready."""
         if self._planning_pool is None:
             from concurrent.futures import ThreadPoolExecutor
 
             self._planning_pool = ThreadPoolExecutor(max_workers=1, thread_name_prefix="relocation-planner")
-        future = self._planning_pool.submit(self._checked_plan, move, self.q_hold.copy(), self.kin_eff,
-                                            self._zero_phi, self._psi_zero)
+        future = self._planning_pool.submit(self._checked_plan, move, self.q_hold.copy(), self.kin_eff, phi, psi)
         self._pending = (future, move, move.duration, contact_w)
 
     def _adopt_plan(self, now: float) -> None:
@@ -592,13 +587,11 @@ class RockWalkController:
         if pool is not None:
             pool.shutdown(wait=True, cancel_futures=True)
 
-    def _plan(self, move: Relocation) -> bool:
-        """The move's joint path and duration (twin.control.relocation.JointPathPlanner); False (and a
-        WORKSPACE stop) when it cannot be made."""
+    def _plan(self, move: Relocation, phi: float, psi: float) -> bool:
+        """The move's joint path and duration (twin.control.relocation.JointPathPlanner), made at rocking angle phi
+        and heading psi; False (and a WORKSPACE stop) when it cannot be made (_checked_plan)."""
         asked = move.duration
-        return self._planned(move, asked, lambda: self._checked_plan(move, self.q_hold, self.kin_eff, self._zero_phi,
-                                                                          self._psi_zero),
-                             None)
+        return self._planned(move, asked, lambda: self._checked_plan(move, self.q_hold, self.kin_eff, phi, psi), None)
 
     def _checked_plan(self, move: Relocation, q_hold: np.ndarray, kin, phi: float, psi_zero: float) -> bool:
         """The object's clearance of the pedestal over the swing after the move (Unreachable if under the workcell's
@@ -688,8 +681,7 @@ class RockWalkController:
                           push_mass=gait.move.push_mass if gait.move.push_offset else 0.0,
                           clearance=self.config.workcell.cage_clearance, tool_rot0=self.tool_hold[:3, :3].copy(),
                           tool_yaw=gait.move.tool_turn * angle)
-        self._psi_zero, self._zero_phi = self.psi, 0.0  # from rest: the pedestal check's swing (_checked_plan)
-        if self._plan(move):
+        if self._plan(move, 0.0, self.psi):  # from rest
             move.t_start = max(move.t_start, self.clock.now() + self.lag)  # planning took wall time (live)
             self.move = move
             self.t_last_zero = now

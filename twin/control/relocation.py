@@ -15,6 +15,7 @@ import numpy as np
 from twin.model import ur10, ur10_fast
 from twin.model.dynamics import minimum_jerk
 from twin.model.gait import rotate_about
+from twin.model.kinematics import wrap_angle
 from twin.model.statics import ring_offset
 
 
@@ -90,14 +91,6 @@ class Relocation:
         return self.q_path(u)
 
 
-def axis_rotation(axis, angle: float) -> np.ndarray:
-    """The rotation by `angle` about the unit vector along `axis` (Rodrigues)."""
-    k = np.asarray(axis, dtype=float)
-    k = k / np.linalg.norm(k)
-    K = np.array([[0.0, -k[2], k[1]], [k[2], 0.0, -k[0]], [-k[1], k[0], 0.0]])
-    return np.eye(3) + math.sin(angle) * K + (1.0 - math.cos(angle)) * (K @ K)
-
-
 def bar_roll(move: Relocation, world_from_base: np.ndarray, limit: float = math.radians(10.0)) -> float:
     """The turn about the rod that brings the cage's bar (tool0's z) at the move's end to point away from the base
     in the horizontal (MoveConfig.bar_radial), within +-limit a move; for a rod near the vertical a turn about it
@@ -108,7 +101,7 @@ def bar_roll(move: Relocation, world_from_base: np.ndarray, limit: float = math.
     bar = world_from_base[:3, :3] @ bar_b
     hole = 0.5 * (move.hole_at(0.0) + move.hole_at(1.0))
     radial = math.atan2(hole[1] - world_from_base[1, 3], hole[0] - world_from_base[0, 3])
-    d = math.atan2(math.sin(radial - math.atan2(bar[1], bar[0])), math.cos(radial - math.atan2(bar[1], bar[0])))
+    d = wrap_angle(radial - math.atan2(bar[1], bar[0]))
     return max(-limit, min(limit, d))
 
 
@@ -144,7 +137,8 @@ class JointPathPlanner:
         s = minimum_jerk(u)[0]
         rot = rz(move.tool_yaw * s) @ move.tool_rot0
         if move.tool_roll:  # about the rod's axis (turned with the object by the move's angle), in the base frame
-            rot = axis_rotation(self.t_bw[:3, :3] @ (rz(move.angle * s) @ move.rod0), move.tool_roll * s) @ rot
+            axis = self.t_bw[:3, :3] @ (rz(move.angle * s) @ move.rod0)
+            rot = ur10.rotvec_to_matrix(axis * (move.tool_roll * s / np.linalg.norm(axis))) @ rot
         out = np.eye(4)
         out[:3, :3] = rot
         out[:3, 3] = self.base(move.hole_at(u)) - rot @ self.tcp

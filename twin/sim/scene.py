@@ -208,7 +208,7 @@ class Scene:
         """A box under the arm's base, from the floor up (none if the base sits within 1 cm of the floor)."""
         cfg, c = self.config, self.client
         bx, by, bz = (float(v) for v in cfg.arm_base_position)
-        if cfg.pedestal and bz > 0.01:
+        if cfg.has_pedestal:
             hx, hy = (float(v) for v in cfg.pedestal_half_size)
             half = [hx, hy, bz / 2]
             col = p.createCollisionShape(p.GEOM_BOX, halfExtents=half, physicsClientId=c)

@@ -147,6 +147,11 @@ class SceneConfig:
             raise ValueError(f"pedestal_half_size must be two positive half extents (m), got {self.pedestal_half_size!r}")
         object.__setattr__(self, "pedestal_half_size", hs)
 
+    @property
+    def has_pedestal(self) -> bool:
+        """A pedestal box stands under the base (none when the base sits within 1 cm of the floor)."""
+        return self.pedestal and self.arm_base_position[2] > 0.01
+
     def with_(self, **changes) -> "SceneConfig":
         return replace(self, **changes)
 
