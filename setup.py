@@ -43,6 +43,8 @@ setup(
             "hypothesis>=6.100",
             "ur_rtde==1.6.5",
             "yourdfpy>=0.0.56",
+            # an independent geometry reference (GEOS) for the pedestal distances, tests/control/test_workspace.py
+            "shapely>=2.0,<3",
         ],
         "rtde": ["ur_rtde==1.6.5"],
         # benchmarks/mutation.py (mutation score of a module against its own tests); not needed by the suite

@@ -1,6 +1,6 @@
 """How the relocation's duration and timing set the gait (the 3D model with a moving apex, Table I row 1).
 
-    python benchmarks/bench_moves.py [--rock-deg 14] [--steps 30]
+    python benchmarks/bench_moves.py [--rock-deg 14] [--steps 30] [--durations S ...] [--timings S ...]
 
 For each move (minimum-jerk arc about the contact; duration; start after the predicted zero), the model's
 steady gait that holds the commanded amplitude: the relocation Delta* it needs, the arrival a*, the walking speed
@@ -26,6 +26,8 @@ def main() -> int:
     ap.add_argument("--rock-deg", type=float, default=14.0)
     ap.add_argument("--steps", type=int, default=30)
     ap.add_argument("--damping", type=float, default=0.0703)
+    ap.add_argument("--durations", type=float, nargs="+", default=[0.4, 0.6, 0.8, 1.0], help="move durations, s")
+    ap.add_argument("--timings", type=float, nargs="+", default=[0.0, 0.15, 0.3], help="starts after the zero, s")
     args = ap.parse_args()
     from twin.model.gait import GaitConfig, MoveConfig
     from twin.model.prediction import fit_step_map, model_for, predict
@@ -33,8 +35,8 @@ def main() -> int:
     print(f"Table I row 1 geometry (AB 1.35 m, hee 1.26 m), amplitude {args.rock_deg} deg, damper {args.damping}")
     print(f"{'duration s':>10s} {'timing s':>8s} {'Delta* deg':>10s} {'a* deg':>7s} {'cm/s':>6s} {'mm/step':>8s} "
           f"{'s/step':>7s} {'apex peak m/s':>13s} {'<= 0.425?':>9s} {'fit s':>6s}")
-    for duration in (0.4, 0.6, 0.8, 1.0):
-        for timing in (0.0, 0.15, 0.3):
+    for duration in args.durations:
+        for timing in args.timings:
             gait = GaitConfig(rock=math.radians(args.rock_deg), steps=args.steps,
                               move=MoveConfig(duration=duration, timing=timing))
             model = model_for(gait, damping=args.damping)

@@ -174,6 +174,8 @@ def check_reachable(ccfg: ControllerConfig, q0, gait: GaitConfig, prediction) ->
     bad = first_unreachable(w, tool, q0, apex_w, path)
     if bad is not None:
         s, at, why = bad
+        if len(way) >= 2:  # first_unreachable measures along every waypoint (the zigzag): say it along the pairs
+            s = _along_pairs(path, s)
         raise ValueError(f"--steps {gait.steps}: the walk (about {length:.2f} m) leaves the arm's reach after about "
                          f"{s:.2f} m, at ({at[0]:.2f}, {at[1]:.2f}) m ({why}): walk fewer steps, turn (--turn-deg) "
                          f"or give a --goal")
@@ -184,6 +186,18 @@ def check_reachable(ccfg: ControllerConfig, q0, gait: GaitConfig, prediction) ->
                          f"robot's pedestal (margin {100 * w.pedestal_margin:.0f} cm) about {t:.0f} s in, the apex "
                          f"at ({at[0]:.2f}, {at[1]:.2f}) m: start further from the robot (--start-xy), walk fewer "
                          f"steps or another heading")
+
+
+def _along_pairs(path: np.ndarray, s: float) -> float:
+    """The distance `s` along every point of a zigzag `path` ((n, 2): a waypoint a step), as the distance along
+    its pairs (points 0, 2, 4, ...) to the same point: to the pair point at or before it, then straight on."""
+    seg = np.linalg.norm(np.diff(path, axis=0), axis=1)
+    cum = np.concatenate([[0.0], np.cumsum(seg)])
+    k = int(np.searchsorted(cum, s - 1e-9))  # the point first_unreachable stopped at
+    k = min(k, len(path) - 1)
+    pairs = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(path[::2], axis=0), axis=1))])
+    j = k // 2
+    return float(pairs[j] + np.linalg.norm(path[k] - path[2 * j]) + (s - cum[k]))
 
 
 def pedestal_conflict(ccfg: ControllerConfig, gait: GaitConfig, prediction, apex_w, *, every: float = 0.1):

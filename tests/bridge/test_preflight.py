@@ -425,6 +425,13 @@ def test_check_reachable_reports_the_walk_s_length_along_its_pairs(setup):
                                         [2.0, 0.0, 0.0]], displacement=2.0)
     with pytest.raises(ValueError, match=r"^--steps 40: the walk \(about 2.00 m\) leaves the arm's reach"):
         pf.check_reachable(ccfg, q, cfg.gait, zigzag)
+    # and where it leaves the reach along the pairs too (it said 5.48 m into a 1.56 m walk, along the zigzag): the
+    # path from the apex at x = -0.20 m, the edge near x = 0.88 m: the first point out is waypoint 3 (x = 1.30 m),
+    # the pair point before it waypoint 2 (x = 0.80 m), 1.00 m along the pairs, and 0.50 m on to it (along the
+    # zigzag: 1.51 m)
+    with pytest.raises(ValueError) as e:
+        pf.check_reachable(ccfg, q, cfg.gait, zigzag)
+    assert "leaves the arm's reach after about 1.50 m, at (1.30, 0.04) m" in str(e.value), str(e.value)
 
 
 def test_check_reachable_a_turning_walk_turns_once_a_pair(setup):

@@ -362,3 +362,241 @@ def test_pedestal_clearance_over_a_swing_is_the_nearest_of_its_configurations():
             for f in np.linspace(0.25, -0.25, 5)]
     assert swing == min(each)
     assert pedestal_clearance(kin, dataclasses.replace(wc, pedestal_half_size=None), apex, psi, 0.25, -0.25) == math.inf
+
+
+# ---- the pedestal distances against an independent geometry library (shapely / GEOS) ---------------------------
+shapely = pytest.importorskip("shapely")
+from shapely.geometry import LineString, Point, Polygon  # noqa: E402
+from shapely.geometry import box as shapely_box  # noqa: E402
+
+from twin.control.workspace import RIM_SAMPLES, rim_points  # noqa: E402
+
+
+def _box_shape(wc: Workcell):
+    bx, by = wc.base_position[:2]
+    hx, hy = wc.pedestal_half_size
+    return shapely_box(bx - hx, by - hy, bx + hx, by + hy)
+
+
+def _reference(xy: np.ndarray, wc: Workcell, closed: bool) -> float:
+    """What box_distance promises, from shapely's predicates and distances: apart, the distance; overlapping, minus
+    the deepest of the shape's vertices inside the box (their distance to the box's boundary) and the box's corners
+    inside the shape (their distance to the shape's boundary), 0 where only edges cross."""
+    box = _box_shape(wc)
+    shape = Polygon(xy) if closed else LineString(xy)
+    if not shape.intersects(box):
+        return shape.distance(box)
+    depth = [box.exterior.distance(Point(p)) for p in xy if box.covers(Point(p))]
+    if closed:
+        depth += [shape.exterior.distance(Point(c)) for c in box.exterior.coords[:-1] if shape.covers(Point(c))]
+    return -max(depth, default=0.0)
+
+
+@pytest.mark.parametrize("half", [(0.15, 0.1), (0.1, 0.25)])
+@pytest.mark.parametrize("closed", [True, False])
+def test_box_distance_matches_shapely_over_random_shapes(closed, half):
+    """Random convex shapes (either winding) and polylines round a box (wider along x, then along y): apart, near,
+    overlapping a little or a lot, crossing it with every vertex outside."""
+    from scipy.spatial import ConvexHull
+
+    wc = Workcell(base_position=(0.3, -0.8, 1.0), pedestal_half_size=half)
+    rng = np.random.default_rng((11 if closed else 12) + int(100 * half[1]))
+    kinds = {"apart": 0, "overlap": 0, "edges only": 0}
+    for k in range(600):
+        centre = np.array(wc.base_position[:2]) + rng.uniform(-0.6, 0.6, 2)
+        spread = rng.uniform(0.02, 0.5, 2)
+        pts = centre + rng.normal(size=(rng.integers(3, 12), 2)) * spread
+        if k % 5 == 0:  # long and thin: crosses the box with its vertices outside
+            d = rng.normal(size=2)
+            pts = centre + np.outer(rng.uniform(-0.8, 0.8, 4), d / np.linalg.norm(d)) + rng.normal(size=(4, 2)) * 0.01
+        if closed:
+            try:
+                pts = pts[ConvexHull(pts).vertices]
+            except Exception:  # degenerate (collinear) draw
+                continue
+            if k % 2:
+                pts = pts[::-1]  # clockwise
+        z = rng.uniform(0.0, 0.9, (len(pts), 1))
+        got = box_distance(np.hstack([pts, z]), wc, closed=closed)
+        want = _reference(pts, wc, closed)
+        assert got == pytest.approx(want, abs=1e-12), (k, pts.tolist())
+        kinds["apart" if want > 0 else ("overlap" if want < 0 else "edges only")] += 1
+    assert min(kinds.values()) >= (5 if closed else 10), kinds  # every case drawn
+
+
+def test_box_distance_collinear_with_a_face_but_beyond_it_is_apart():
+    # a polyline whose first segment lies on the line of the box's +y face, beyond its end, the rest outside: the
+    # segments touch nothing (collinear is not crossing unless they overlap); the nearest is that segment's end
+    wc = Workcell(base_position=(0.0, 0.0, 1.0), pedestal_half_size=(0.2, 0.1))
+    line = np.array([[0.3, 0.1, 0.0], [0.5, 0.1, 0.0], [0.5, -0.6, 0.0], [-0.7, -0.6, 0.0]])
+    assert box_distance(line, wc, closed=False) == pytest.approx(0.1, abs=1e-12)
+    assert _reference(line[:, :2], wc, False) == pytest.approx(0.1, abs=1e-12)
+
+
+def test_box_distance_the_box_s_top_is_the_base_height_above_the_floor():
+    # heights are above the floor; the box's top is the base's height less the floor's: a shape between the two
+    # heights is beside the box, one at the top or over it is not
+    wc = Workcell(base_position=(1.0, 2.0, 1.0), pedestal_half_size=(0.2, 0.1), floor_height=0.05)
+    assert box_distance(_square(1.5, 2.0, 0.1, z=0.97), wc) == math.inf  # above the top (0.95)
+    assert box_distance(_square(1.5, 2.0, 0.1, z=0.93), wc) == pytest.approx(0.2, abs=1e-12)
+    assert box_distance(_square(1.5, 2.0, 0.1, z=0.95), wc) == math.inf  # standing on the top's height
+
+
+def test_rim_points_are_the_rim_circle_evenly_from_b():
+    from types import SimpleNamespace
+
+    rot = np.array([[0.0, -1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, 1.0]])  # 90 deg about z
+    conf = SimpleNamespace(rotation=rot, disk_centre=np.array([1.0, 2.0, 0.3]))
+    pts = rim_points(conf, 0.35, 8)
+    assert pts.shape == (8, 3)
+    assert np.allclose(pts[0], [1.0, 2.35, 0.3], atol=1e-15)  # body +x (B's side) first
+    chords = np.linalg.norm(np.diff(np.vstack([pts, pts[:1]]), axis=0), axis=1)
+    assert np.allclose(chords, 2 * 0.35 * math.sin(math.pi / 8), atol=1e-15)  # evenly round, no point twice
+    assert np.allclose(np.linalg.norm(pts - conf.disk_centre, axis=1), 0.35, atol=1e-15)
+    assert len(rim_points(conf, 0.35)) == RIM_SAMPLES
+
+
+def _object_reference(conf, geom, wc: Workcell, n_dense: int = 2000) -> tuple[float, float]:
+    """(the bound object_distance describes, the skeleton's distance), both from dense samples and shapely: the
+    convex hull of the rim and of the rod below the box's top, less the thicker tube, and the rod above the top
+    in 3D less its radius; the skeleton: the rim's and the whole rod's own distances (3D: the box stands from the
+    floor to its top), each less its tube's radius."""
+    bx, by, bz = wc.base_position
+    hx, hy = wc.pedestal_half_size
+    top = bz - wc.floor_height
+    rot, c = np.asarray(conf.rotation), np.asarray(conf.disk_centre)
+    a = np.linspace(0.0, 2 * math.pi, n_dense, endpoint=False)
+    rim = (np.stack([geom.rim_radius * np.cos(a), geom.rim_radius * np.sin(a), 0 * a], axis=1) @ rot.T) + c
+    b, u = c + rot @ geom.b_body, rot @ geom.rod_direction
+    rod = b + np.linspace(0.0, geom.rod_length, n_dense)[:, None] * u
+
+    def box3(p):
+        ex = np.maximum(np.abs(p[:, 0] - bx) - hx, 0.0)
+        ey = np.maximum(np.abs(p[:, 1] - by) - hy, 0.0)
+        ez = np.maximum(p[:, 2] - top, 0.0)
+        return np.sqrt(ex * ex + ey * ey + ez * ez)
+
+    low = rod[rod[:, 2] < top]
+    hull = Polygon(np.vstack([rim, low])[:, :2]).convex_hull if len(low) else Polygon(rim[:, :2]).convex_hull
+    box = _box_shape(wc)
+    thick = 0.5 * max(geom.rim_tube_diameter, geom.rod_diameter)
+    if hull.intersects(box):
+        hull_d = -1.0  # overlapping: only the sign is promised
+    else:
+        hull_d = hull.distance(box) - thick
+    high = rod[rod[:, 2] >= top]
+    bound = min(hull_d, float(box3(high).min()) - 0.5 * geom.rod_diameter) if len(high) else hull_d
+    skeleton = min(float(box3(rim).min()) - 0.5 * geom.rim_tube_diameter,
+                   float(box3(rod).min()) - 0.5 * geom.rod_diameter)
+    return bound, skeleton
+
+
+def test_object_distance_matches_the_hull_it_describes_over_random_poses():
+    """Random object poses round a box (the rod crossing the box's top, passing over it, the rim beside it): the
+    distance object_distance gives is the one its docstring describes, within the rim's sampling (72 chords: 0.3
+    mm sagitta); never over the skeleton's own distance by more than that; and overlaps are overlaps. (Before
+    the rod above the box's top was minimised along it, its 33 samples stood up to 1 mm over the skeleton.)"""
+    from types import SimpleNamespace
+
+    from scipy.spatial.transform import Rotation
+
+    from twin.model.geometry import load_preset
+
+    geom = load_preset("cad_1p04kg").geometry
+    wc = Workcell(base_position=(0.0, -0.9, 1.0), pedestal_half_size=(0.15, 0.15), floor_height=0.01)
+    rng = np.random.default_rng(3)
+    seen = {"apart": 0, "overlap": 0, "over the top": 0}
+    for k in range(300):
+        tilt = rng.uniform(0.1, 0.6)
+        rot = Rotation.from_euler("zxz", [rng.uniform(-math.pi, math.pi), tilt, rng.uniform(-math.pi, math.pi)])
+        m = rot.as_matrix()
+        c = np.array([rng.uniform(-1.2, 1.2), -0.9 + rng.uniform(-1.2, 1.2), 0.0])
+        c[2] = geom.rim_radius * math.sin(tilt) + 0.01  # the rim's lowest point on the floor
+        conf = SimpleNamespace(rotation=m, disk_centre=c)
+        got = object_distance(conf, geom, wc)
+        bound, skeleton = _object_reference(conf, geom, wc)
+        assert got <= skeleton + 3.5e-4, k
+        if bound < 0:
+            assert got < 0, k
+            seen["overlap"] += 1
+        else:
+            assert got == pytest.approx(bound, abs=5e-4), k
+            seen["apart"] += 1
+            top_rod = (np.asarray(c) + m @ geom.b_body + geom.rod_length * (m @ geom.rod_direction))
+            if top_rod[2] > wc.base_position[2] and abs(top_rod[0]) < 0.4 and abs(top_rod[1] + 0.9) < 0.4:
+                seen["over the top"] += 1
+    assert min(seen.values()) >= 5, seen
+
+
+def test_object_distance_samples_the_rim_n_times():
+    # the rim beside the box, nearest to a face: an octagon inscribed in it stands further off than 72 chords
+    from types import SimpleNamespace
+
+    from twin.model.geometry import load_preset
+
+    geom = load_preset("cad_1p04kg").geometry
+    wc = Workcell(base_position=(0.0, 0.0, 1.0), pedestal_half_size=(0.15, 0.15))
+    a = math.radians(200.0)  # the rod leans away from the box (-x): the rim is what is nearest
+    rot = np.array([[math.cos(a), -math.sin(a), 0.0], [math.sin(a), math.cos(a), 0.0], [0.0, 0.0, 1.0]])
+    conf = SimpleNamespace(rotation=rot, disk_centre=np.array([0.15 + 0.35 + 0.1, 0.0, 0.0]))
+    fine, coarse = object_distance(conf, geom, wc, n=720), object_distance(conf, geom, wc, n=8)
+    assert fine == pytest.approx(0.1 - 0.0045, abs=1e-4)
+    assert coarse > fine + 0.005
+
+
+@pytest.mark.parametrize("apex_xy, lean", [((0.0, -0.3), math.pi), ((0.4, -0.4), math.pi)])
+def test_pedestal_clearance_turns_the_heading_with_the_roll_and_samples_n_phi(apex_xy, lean):
+    # the first: nearest at the swing's end, where the heading has turned (by the rolling kinematics' sign);
+    # the second: nearest mid-swing, which two samples (the ends) cannot see and 21 do
+    from twin.model.geometry import load_preset
+    from twin.model.kinematics import ConeKinematics
+
+    kin = ConeKinematics(load_preset("cad_1p04kg").geometry, 1.35)
+    wc = Workcell()
+    apex = np.array([*apex_xy, 1.26])
+    psi = kin.psi_for_lean(0.25, 1.26, lean)
+
+    def at(f):
+        return object_distance(kin.configuration(apex, psi + kin.heading_change(0.25, f, 1.26), f), kin.geometry, wc)
+
+    ends = pedestal_clearance(kin, wc, apex, psi, 0.25, -0.25, n_phi=2)
+    assert ends == min(at(0.25), at(-0.25))
+    fine = pedestal_clearance(kin, wc, apex, psi, 0.25, -0.25, n_phi=21)
+    assert fine == min(at(float(f)) for f in np.linspace(0.25, -0.25, 21))
+    if apex_xy == (0.4, -0.4):
+        assert fine < ends - 1e-4
+    else:
+        assert ends == at(-0.25) < at(0.25) - 0.05
+
+
+def test_segment_box_distance_against_closed_forms_and_dense_samples():
+    from twin.control.workspace import _segment_box_distance as seg
+
+    c, h, top = (1.0, 2.0), (0.2, 0.1), 1.0
+    # parallel to the +x face, 0.3 off it, below the top: 0.3; over the top by 0.2: 0.2; through the box: 0
+    assert seg([1.5, 1.5, 0.5], [0.0, 1.0, 0.0], 0.0, 1.0, c, h, top) == pytest.approx(0.3, abs=1e-15)
+    assert seg([1.0, 1.5, 1.2], [0.0, 1.0, 0.0], 0.0, 1.0, c, h, top) == pytest.approx(0.2, abs=1e-15)
+    assert seg([0.5, 2.0, 0.5], [1.0, 0.0, 0.0], 0.0, 1.0, c, h, top) == 0.0
+    # diagonally past the vertical edge (1.2, 2.1): the line x + y = 3.5 is 0.2 / sqrt 2 from it
+    u = np.array([1.0, -1.0, 0.0]) / math.sqrt(2)
+    assert seg([1.2, 2.3, 0.5], u, -1.0, 1.0, c, h, top) == pytest.approx(0.2 / math.sqrt(2), abs=1e-15)
+    # only the segment, not its line: the nearest end
+    assert seg([1.5, 2.0, 0.5], [1.0, 0.0, 0.0], 0.0, 1.0, c, h, top) == pytest.approx(0.3, abs=1e-15)
+    assert seg([1.5, 2.0, 0.5], [1.0, 0.0, 0.0], 0.2, 0.2, c, h, top) == pytest.approx(0.5, abs=1e-15)
+    rng = np.random.default_rng(5)
+    for _ in range(120):
+        b = np.array([*c, 0.0]) + rng.uniform(-1.0, 1.0, 3) * [0.8, 0.8, 1.0] + [0, 0, 1.0]
+        u = rng.normal(size=3)
+        u /= np.linalg.norm(u)
+        if rng.random() < 0.2:
+            u[rng.integers(0, 3)] = 0.0  # along a face's plane
+            u /= np.linalg.norm(u)
+        s = np.linspace(0.0, 1.0, 100001)
+        p = b + s[:, None] * u
+        ex = np.maximum(np.abs(p[:, 0] - c[0]) - h[0], 0.0)
+        ey = np.maximum(np.abs(p[:, 1] - c[1]) - h[1], 0.0)
+        ez = np.maximum(p[:, 2] - top, 0.0)
+        dense = float(np.sqrt(ex * ex + ey * ey + ez * ez).min())
+        got = seg(b, u, 0.0, 1.0, c, h, top)
+        assert got <= dense + 1e-12
+        assert got == pytest.approx(dense, abs=1e-5)  # the samples 10 um apart

@@ -155,13 +155,52 @@ def box_distance(points, workcell: Workcell, *, closed: bool = True) -> float:
     return float(min(outside.min(), to_edges.min()))
 
 
+def _segment_box_distance(b, u, s0: float, s1: float, centre_xy, half, top: float) -> float:
+    """The exact 3D distance from the segment b + s u, s in [s0, s1], to the box |x - cx| <= hx, |y - cy| <= hy,
+    z <= top. The squared distance is a sum of squared hinges, one per axis, linear in s between their kinks: on
+    each piece between the kinks it is a quadratic, minimised in closed form and clipped to the piece."""
+    b = [float(v) for v in b]
+    u = [float(v) for v in u]
+    cx, cy = (float(v) for v in centre_xy)
+    hx, hy = (float(v) for v in half)
+    # each axis' hinge: (offset of b from the slab's near face side, direction, half width); z is one-sided
+    axes = ((b[0] - cx, u[0], hx), (b[1] - cy, u[1], hy))
+    kinks = [s0, s1]
+    for q, v, h in axes:
+        if v != 0.0:
+            kinks += [(h - q) / v, (-h - q) / v]
+    if u[2] != 0.0:
+        kinks.append((top - b[2]) / u[2])
+    kinks = sorted(k for k in kinks if s0 <= k <= s1)
+
+    def terms(s):  # the active hinges at s as (alpha, beta): the hinge is alpha + beta s there
+        out = []
+        for q, v, h in axes:
+            w = q + s * v
+            if w > h:
+                out.append((q - h, v))
+            elif w < -h:
+                out.append((-q - h, -v))
+        if b[2] + s * u[2] > top:
+            out.append((b[2] - top, u[2]))
+        return out
+
+    best = math.inf
+    for lo, hi in zip(kinks[:-1], kinks[1:]):
+        act = terms(0.5 * (lo + hi))
+        den = sum(be * be for _, be in act)
+        s = lo if den == 0.0 else min(max(-sum(al * be for al, be in act) / den, lo), hi)
+        best = min(best, sum((al + be * s) ** 2 for al, be in act))
+    return math.sqrt(best)  # (s0 and s1 are kinks: a zero-length segment is one piece of no length)
+
+
 def object_distance(conf, geometry, workcell: Workcell, n: int = RIM_SAMPLES) -> float:
     """A lower bound on the object's distance from the pedestal box at a configuration
     (twin.model.kinematics.Configuration; its z the height above the floor): the distance of the convex hull of
     the rim and the rod from B up to the box's top, less the thicker of the rod and the rim tube. The object's
     other parts (the twin's two supports from the rim to the rod, twin/sim/object_urdf.py) lie inside that hull;
-    so does the disk. Exact where the rim or the rod is nearest; over by at most the hull's thin wedges
-    between the rod and the rim."""
+    so does the disk. Exact where the rim or the rod is nearest (the rim's 72 chords stand up to 0.3 mm inside it:
+    their sagitta); under by at most the hull's thin wedges between the rod and the rim."""
     if workcell.pedestal_half_size is None:
         return math.inf
     from scipy.spatial import ConvexHull
@@ -182,11 +221,8 @@ def object_distance(conf, geometry, workcell: Workcell, n: int = RIM_SAMPLES) ->
     if length < geometry.rod_length:  # the rod above the box's top: its points' 3D distance to the box
         hx, hy = workcell.pedestal_half_size
         bx, by = workcell.base_position[:2]
-        up = b + np.linspace(length, geometry.rod_length, 33)[:, None] * u
-        ex = np.maximum(np.abs(up[:, 0] - bx) - hx, 0.0)
-        ey = np.maximum(np.abs(up[:, 1] - by) - hy, 0.0)
-        ez = np.maximum(up[:, 2] - top, 0.0)
-        d = min(d, float(np.sqrt(ex * ex + ey * ey + ez * ez).min()) - 0.5 * geometry.rod_diameter)
+        d = min(d, _segment_box_distance(b, u, length, geometry.rod_length, (bx, by), (hx, hy), top)
+                - 0.5 * geometry.rod_diameter)
     return d
 
 
