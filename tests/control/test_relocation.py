@@ -113,3 +113,31 @@ def test_out_of_reach_is_unreachable_with_the_place_named():
     q_seed = np.array([0.0, -1.6, 1.6, -1.57, -1.57, 0.0])
     with pytest.raises(Unreachable, match="reach"):
         planner.plan(m, q_seed)
+
+
+def test_what_is_sent_between_the_samples_keeps_within_the_caps_too():
+    # a big push offset against a small holding force: the ring's lead turns fast in mid-move, and the cubic through
+    # the 33 samples runs faster than their chords (a 24 deg walk's move: 1.04 m/s at tool0 against 0.81, and the
+    # safety filter stopped the walk). Measured independently: the command every 1 ms through the arm's FK
+    cap = 1.65  # m/s: the TCP cap is what binds (the joints' caps out of the way)
+    planner = _planner(tcp=cap, caps=tuple(10.0 * v for v in ur10.UR10.qd_max))
+    m = _move(angle=math.radians(25.0), duration=0.8, push_mass=1.0)
+    m.force0 = np.array([-0.05, 0.0125, 0.025])
+    q_seed = ur10_fast.ik_nearest(planner.tool(m, 0.0), np.array([0.0, -1.6, 1.6, -1.57, -1.57, 0.0]), ur10.UR10)
+    chords = np.array([planner.tool(m, u)[:3, 3] for u in np.linspace(0.0, 1.0, planner.samples + 1)])
+    chord_peak = float(np.max(np.linalg.norm(np.diff(chords, axis=0), axis=1))) * planner.samples / m.duration
+    assert chord_peak < 0.85 * cap  # the samples' chords alone would keep the asked 0.8 s
+
+    def sent_peak():
+        ts = m.t_start + np.linspace(0.0, m.duration, int(round(m.duration / 1e-3)) + 1)
+        p = np.array([ur10_fast.fk(m.q_at(t), ur10.UR10)[:3, 3] for t in ts])
+        return float(np.max(np.linalg.norm(np.diff(p, axis=0), axis=1))) / (ts[1] - ts[0])
+
+    from scipy.interpolate import CubicSpline
+
+    qs, _ = planner.sample(m, q_seed)
+    m.q_path = CubicSpline(np.linspace(0.0, 1.0, planner.samples + 1), qs, axis=0)
+    assert sent_peak() > cap  # what would have been sent: over the cap itself
+    assert planner.plan(m, q_seed) is True  # stretched
+    assert m.duration > 0.8
+    assert sent_peak() <= 0.85 * cap * 1.03  # within the margin, to the dense check's sampling

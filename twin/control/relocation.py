@@ -109,13 +109,20 @@ class Unreachable(Exception):
     """The relocation cannot be made: out of the arm's reach, no IK, or an IK branch flip along the path."""
 
 
+#: the joint-path cubic's speeds are checked at this many points per sample interval (8: 4 ms apart for a 1 s move
+#: of 32 samples; where the ring's lead turns fast the cubic's peak speed is narrow: 8 see it to about 3 %, 4 to
+#: about 6 %, inside the 15 % the speed margin keeps)
+DENSE = 8
+
+
 class JointPathPlanner:
     """Plans a Relocation for the arm: the tool pose along it (tool0 in the base frame: the ring's centre is the
     tool point `tcp`, the orientation turned by the move's tool yaw), the IK along the whole path (nearest
     solution, seeded from the held joints), its joint-path spline, and its duration -- the shortest one from the
     asked duration up (never shorter) at which no joint exceeds `speed_margin` of its speed cap, nor tool0 the
-    TCP cap (peak speeds of the sampled path; with the push offset the ring's lead grows with the acceleration,
-    so the speeds are not simply proportional to 1/duration: bisection on the duration)."""
+    TCP cap (peak speeds of the sampled path and of the cubic sent between the samples; with the push offset the
+    ring's lead grows with the acceleration, so the speeds are not simply proportional to 1/duration: bisection on
+    the duration)."""
 
     def __init__(self, params: ur10.UrParams, base_from_world: np.ndarray, tcp, *, reach: float,
                  joint_speed_caps, tcp_speed_cap: float, speed_margin: float = 0.85, samples: int = 32):
@@ -196,6 +203,16 @@ class JointPathPlanner:
             raise Unreachable("the next relocation needs an IK branch flip")
         dq = np.max(np.abs(np.diff(qs, axis=0)), axis=0) * n / move.duration
         dp = float(np.max(np.linalg.norm(np.diff(ps, axis=0), axis=1))) * n / move.duration
+        # and the speeds of what is sent: the cubic through the samples, between them (where the ring's lead turns
+        # fast -- a large push offset against a small holding force -- the cubic's speed overshot the samples'
+        # chords by 27 %, 1.04 m/s at tool0 against 0.81, and the safety filter stopped the walk)
+        from scipy.interpolate import CubicSpline
+
+        spline = CubicSpline(np.linspace(0.0, 1.0, n + 1), qs, axis=0)
+        ud = np.linspace(0.0, 1.0, DENSE * n + 1)
+        dq = np.maximum(dq, np.max(np.abs(spline(ud, 1)), axis=0) / move.duration)
+        pd = np.array([ur10_fast.fk_rows(q_, self.params)[1] for q_ in spline(ud).tolist()])
+        dp = max(dp, float(np.max(np.linalg.norm(np.diff(pd, axis=0), axis=1))) * DENSE * n / move.duration)
         caps = np.asarray(self.joint_speed_caps, dtype=float) * self.speed_margin
         return qs, max(float(np.max(dq / caps)), dp / (self.tcp_speed_cap * self.speed_margin))
 
