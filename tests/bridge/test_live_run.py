@@ -449,13 +449,11 @@ def test_shadow_twin_follows_the_emulated_object(tmp_path):
     qn = np.sqrt(sum(rows[f"shadow_imu_q{c}"][walk] ** 2 for c in "wxyz"))
     g = np.sqrt(sum(rows[f"shadow_imu_a{c}"][walk] ** 2 for c in "xyz"))
     assert np.all(np.abs(qn - 1.0) < 1e-3) and 8.0 < np.median(g) < 11.5
-    # and it follows the emulated object to within a quarter of the swing (rms). A known gap, measured after the
-    # merge at a load average of 1: 2.50 deg rms against a 9.54 deg swing (26 %; the shadow is not corrected by
-    # the measurements, and its release, placed from the estimate, is 80-100 ms late: a phase error of about
-    # 10 deg of the rocking period). Reported as an expected failure until the release is placed better.
-    if not err < 0.25 * swing:
-        pytest.xfail(f"the shadow's phi {err:.2f} deg rms off the emulated object's, swing {swing:.2f} deg rms "
-                     f"(limit a quarter): its release is placed late (docs: README, shadow twin)")
+    # and it follows the emulated object to within a quarter of the swing (rms; the shadow is not corrected by the
+    # measurements). Measured: 2.50 deg rms against a 9.54 deg swing (26 %) while its release, placed from the
+    # estimate, was 80-100 ms late (about 10 deg of phase); 1.25-1.36 deg against 9.2-9.3 (13-15 %) since the
+    # release is extrapolated back by the time the object takes to leave the held angle by the rule's 0.3 deg
+    assert err < 0.25 * swing, (err, swing)
 
 
 def test_shadow_twin_that_falls_behind_switches_itself_off(tmp_path):

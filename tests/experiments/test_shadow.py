@@ -57,9 +57,40 @@ def test_the_shadow_session_follows_a_run_from_its_log(twin_run):
     d = np.array([r["shadow_est_phi"] for r in out]) - s["est_phi"]
     d = d[walk & np.isfinite(d)]
     assert math.degrees(float(np.sqrt(np.mean(d ** 2)))) < 0.25 * swing
-    # a known gap: the release placed within 0.15 s of the true one (0.08 s measured with the estimator's
-    # earlier phi_ddot noise of 0.05; 0.168 s since the adaptive filter's 0.01, which halved its zero-velocity
-    # timing scatter: the estimate leaves the held angle later). Reported as an expected failure until the rule
-    # extrapolates back to the release instead of waiting for the estimate to move 0.3 deg
-    if not ses.t_hand - released < 0.15:
-        pytest.xfail(f"the shadow's release placed {ses.t_hand - released:.3f} s after the true one (limit 0.15 s)")
+    # the release placed within 0.15 s of the true one: the estimate leaves the held angle by the rule's 0.3 deg
+    # only after the object has fallen that far (0.09 s at 14 deg, from the model's rest acceleration: taken off)
+    # and after the estimator's own lag (0.168 s in all before the extrapolation back, 0.081 s after it)
+    assert ses.t_hand - released < 0.15, (ses.t_hand, released)
+
+
+@pytest.mark.parametrize("rock_deg", [8.0, 14.0, 20.0])
+def test_release_from_estimate_extrapolates_back_to_the_release(rock_deg):
+    """Rows of a hand start: held at phi0, released from rest at t_r, then the object's own free fall from the
+    reduced model (integrated, not the rule's quadratic); with the model's rest acceleration the release is placed
+    within a row of t_r, without it where the estimate left the 0.3 deg band (sqrt(2 tol / a) later)."""
+    from scipy.integrate import solve_ivp
+
+    from twin.estimation.reduced import ReducedTable
+    from twin.experiments.replay import release_from_estimate, rest_accel
+    from twin.model.dynamics import RockingModel
+    from twin.model.gait import load_gait
+    from twin.model.geometry import load_preset
+
+    gait = load_gait("default").with_(rock=math.radians(rock_deg))
+    table = ReducedTable(RockingModel(load_preset("cad_1p04kg"), gait.ab, gait.hee), gait.hee, damping=0.0)
+    phi0, t_r, dt = gait.rock, 2.0, 0.008
+    fall = solve_ivp(lambda t, y: [y[1], table.accel_scalar(y[0], y[1])], (t_r, t_r + 0.6), [phi0, 0.0],
+                     dense_output=True, rtol=1e-10, atol=1e-12)
+    t = np.arange(0.0, t_r + 0.6, dt)
+    phi = np.where(t <= t_r, phi0, fall.sol(np.maximum(t, t_r))[0])
+    phase = ["hold" if x < t_r + 0.3 else "walk" for x in t]  # the controller sees the release later
+    t_seen = t_r + 0.3
+    tol = math.radians(0.3)
+    plain, p0 = release_from_estimate(t, phi, phase, t_seen, tol)
+    back, _ = release_from_estimate(t, phi, phase, t_seen, tol, accel=rest_accel(gait))
+    assert p0 == pytest.approx(phi0, abs=1e-12)
+    a = abs(table.accel_scalar(phi0, 0.0))
+    assert plain - t_r == pytest.approx(math.sqrt(2 * tol / a), abs=dt)  # where the band was left
+    assert abs(back - t_r) <= dt  # the release itself, to a row
+    # a hold with no estimate, and a band never left: the event's time and the last row's
+    assert release_from_estimate(t, np.full_like(t, np.nan), phase, t_seen, tol) == (t_seen, None)

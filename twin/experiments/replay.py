@@ -141,20 +141,28 @@ def run_period(run: RunFolder) -> float:
 def estimate_release(run: RunFolder, tol: float = math.radians(0.3)) -> float | None:
     """The hand's release, s on the run's clock: config.toml release_after_s when the run knows it (the twin's
     hand let go then), else the last row before the controller's release event where the estimated phi was still
-    within `tol` of its median while held (None: no hand start)."""
+    within `tol` of its median while held, less the time the model's object takes to leave it by `tol` from rest
+    (None: no hand start)."""
     rel = run.events_of("release")
     if "release_after_s" in run.config:
         return float(run.config["release_after_s"])
     if not rel:
         return None
     s = run.signals
-    return release_from_estimate(s["t"], s["est_phi"], s.get("phase", []), float(rel[0]["t"]), tol)[0]
+    gait = run_gait(run)
+    accel = rest_accel(gait, run_scene(run, gait).preset)
+    return release_from_estimate(s["t"], s["est_phi"], s.get("phase", []), float(rel[0]["t"]), tol, accel=accel)[0]
 
 
-def release_from_estimate(t, phi, phase, t_rel: float, tol: float = math.radians(0.3)) -> tuple[float, float | None]:
+def release_from_estimate(t, phi, phase, t_rel: float, tol: float = math.radians(0.3),
+                          accel=None) -> tuple[float, float | None]:
     """(the hand's release, the held rocking angle) from the rows so far: the last row before the controller's
     release event at t_rel where the estimated phi was still within `tol` of its median over the hold (the rows of
-    phase "hold" up to 0.2 s before t_rel); (t_rel, None) when the hold has no estimate."""
+    phase "hold" up to 0.2 s before t_rel); (t_rel, None) when the hold has no estimate.
+
+    `accel`: the object's rocking acceleration |phi_ddot| at rest at an angle (a callable of phi, rad/s^2; the
+    model's). Released from rest, the object leaves the held angle by tol only after sqrt(2 tol / |phi_ddot|)
+    (0.1 s at 14 deg): with it, the release is placed that much before that last row."""
     t = np.asarray(t, dtype=float)
     phi = np.asarray(phi, dtype=float)
     hold = np.array([p == "hold" for p in phase], dtype=bool) & (t < t_rel - 0.2) & np.isfinite(phi)
@@ -162,7 +170,29 @@ def release_from_estimate(t, phi, phase, t_rel: float, tol: float = math.radians
         return t_rel, None
     phi0 = float(np.median(phi[hold]))
     before = np.nonzero((t <= t_rel) & (np.abs(phi - phi0) <= tol))[0]
-    return (float(t[before[-1]]) if len(before) else t_rel), phi0
+    if not len(before):
+        return t_rel, phi0
+    t_out = float(t[before[-1]])
+    if accel is not None:
+        a = abs(float(accel(phi0)))
+        if a > 0.0 and math.isfinite(a):
+            t_out = max(t_out - math.sqrt(2.0 * tol / a), float(t[0]))
+    return t_out, phi0
+
+
+def rest_accel(gait: GaitConfig, preset: str = "cad_1p04kg"):
+    """|phi_ddot| at rest at an angle with the apex held at the gait's height (the model's reduced form: gravity's
+    torque over the inertia), for release_from_estimate."""
+    from twin.model.dynamics import RockingModel
+    from twin.model.geometry import load_preset
+
+    model = RockingModel(load_preset(preset), gait.ab, gait.hee)
+
+    def accel(phi: float) -> float:
+        m, _, _, dv, _ = model.reduced_terms(float(phi), gait.hee)
+        return dv / m
+
+    return accel
 
 
 class Follower:
@@ -461,4 +491,4 @@ def replay(run_dir: str | Path, out: str | Path, config: ReplayConfig | None = N
 
 
 __all__ = ["Follower", "MoveCalls", "ReplayConfig", "ReplayResult", "controller_lag", "estimate_release", "replay",
-           "run_gait", "release_from_estimate", "run_heading_source", "run_imu", "run_scene", "run_world"]
+           "run_gait", "release_from_estimate", "rest_accel", "run_heading_source", "run_imu", "run_scene", "run_world"]

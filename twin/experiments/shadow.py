@@ -48,7 +48,7 @@ import time
 
 import numpy as np
 
-from twin.experiments.replay import MoveCalls, Follower, controller_lag, release_from_estimate
+from twin.experiments.replay import MoveCalls, Follower, controller_lag, release_from_estimate, rest_accel
 from twin.model.gait import GaitConfig
 from twin.sim.imu import SimImuConfig
 from twin.sim.scene_config import SceneConfig
@@ -180,7 +180,8 @@ class ShadowSession:
         if kind == "release" and self.t_seen is None:
             self.t_seen = float(t)
             if self.hand:
-                self.t_hand, phi0 = release_from_estimate(self._t, self._phi, self._phase, self.t_seen)
+                accel = rest_accel(self.gait, (self.scene or SceneConfig()).preset)
+                self.t_hand, phi0 = release_from_estimate(self._t, self._phi, self._phase, self.t_seen, accel=accel)
                 if self.twin is None and phi0 is not None:
                     self.phi0 = phi0
         elif kind in ("relocation", "kick"):
