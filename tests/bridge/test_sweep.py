@@ -72,7 +72,7 @@ def test_start_xy_reaches_the_dry_run():
     own = specs(_cfg(sweep={"gait": "fast", "steps": 2}))[0]
     from twin.model.gait import load_gait
 
-    assert tuple(own.gait["start_xy"]) == load_gait("fast").start_xy == (-0.55, -0.12)
+    assert tuple(own.gait["start_xy"]) == load_gait("fast").start_xy == (-0.92, -0.15)
 
 
 @pytest.mark.parametrize("raw, words", [
