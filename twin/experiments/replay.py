@@ -46,6 +46,7 @@ import numpy as np
 from twin.config import from_dict
 from twin.estimation.estimator import EstimatorConfig, RockingEstimator
 from twin.estimation.heading import heading_at_sample
+from twin.model.dynamics import RockingModel
 from twin.model.gait import GaitConfig
 from twin.model.kinematics import ConeKinematics
 from twin.model.geometry import load_preset
@@ -183,9 +184,6 @@ def release_from_estimate(t, phi, phase, t_rel: float, tol: float = math.radians
 def rest_accel(gait: GaitConfig, preset: str = "cad_1p04kg"):
     """|phi_ddot| at rest at an angle with the apex held at the gait's height (the model's reduced form: gravity's
     torque over the inertia), for release_from_estimate."""
-    from twin.model.dynamics import RockingModel
-    from twin.model.geometry import load_preset
-
     model = RockingModel(load_preset(preset), gait.ab, gait.hee)
 
     def accel(phi: float) -> float:
